@@ -1,0 +1,31 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "hopper_description"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*")),
+    ],
+    install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},
+    zip_safe=True,
+    maintainer="Hopper suite developers",
+    maintainer_email="hopper-suite@example.com",
+    description=(
+        "Parameters, validation and the hybrid model of the moving-mass hopper "
+        "with parallel elasticity (one source of truth)."
+    ),
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "params = hopper_description.cli:main",
+        ],
+    },
+)

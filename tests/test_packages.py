@@ -1,0 +1,33 @@
+"""The five packages are valid ROS 2 packages and install their executables the ROS way."""
+
+import configparser
+import os
+from pathlib import Path
+
+import pytest
+from catkin_pkg.package import parse_package
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ["hopper_description", "hopper_sim", "hopper_control", "hopper_msgs", "hopper_bringup"]
+PYTHON_PACKAGES = [p for p in PACKAGES if p != "hopper_msgs"]
+
+
+@pytest.mark.parametrize("name", PACKAGES)
+def test_package_xml_is_valid_format_3(name):
+    pkg = parse_package(ROOT / "src" / name / "package.xml")  # raises on invalid manifests
+    pkg.validate()
+    assert pkg.package_format == 3
+    assert pkg.name == name
+    build_type = pkg.get_build_type()
+    assert build_type == ("ament_cmake" if name == "hopper_msgs" else "ament_python")
+
+
+@pytest.mark.parametrize("name", PYTHON_PACKAGES)
+def test_executables_install_into_lib_package(name):
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "src" / name / "setup.cfg")
+    assert cfg["install"]["install_scripts"] == f"$base/lib/{name}"
+    assert cfg["develop"]["script_dir"] == f"$base/lib/{name}"
+    lib = ROOT / "install" / name / "lib" / name
+    for exe in lib.iterdir() if lib.exists() else []:
+        assert os.access(exe, os.X_OK), exe
