@@ -1,0 +1,278 @@
+"""Hybrid model of the vertically constrained moving-mass hopper (paper Sec. II, eq. 1-7).
+
+Coordinates ``q = (z_b, y, delta)`` [m]:
+
+* ``z_b``   height of the body reference above the ground,
+* ``y``     deflection of the parallel spring; the mover sits at ``z_b - y - l_mover``, so
+  ``y > 0`` means the mover is below its hardstop (spring compressed); the stop is ``y >= 0``,
+* ``delta`` deflection of the series spring; the foot sits at ``z_b + delta - l_leg``, so
+  ``delta > 0`` means the leg is compressed.
+
+The motor force ``u`` [N] acts between body and mover; ``u > 0`` pushes the mover down.
+
+From the Lagrangian with these explicit positions (:func:`mass_positions_map`):
+``M q'' + C q' + K q + G = B u + J_v^T lambda`` with ``M`` of eq. (1),
+``C = diag(c_b, c_p, c_s)``, ``K = diag(0, k_p, k_s)``, ``G = (M0 g, -m_m g, m_f g)``, so that
+``H = C q' + K q + G`` is the paper's bias vector. Two unilateral contacts:
+
+* ``GROUND``: foot on the ground, ``z_b + delta = l_leg``, row ``[1, 0, 1]``, force >= 0 up,
+* ``STOP``: mover on its hardstop, ``y = 0``, row ``[0, 1, 0]``, force >= 0 pushes it down.
+
+Domains (paper Fig. 3) are the four contact sets. Every flow is linear time-invariant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from .parameters import HopperParams
+
+
+class Domain(IntEnum):
+    """Hybrid domains; values are the paper's domain numbers and HopState.DOMAIN_*."""
+
+    FLIGHT_LOCKED = 1  # D1
+    FLIGHT_FREE = 2  # D2
+    STANCE_FREE = 3  # D3
+    STANCE_LOCKED = 4  # D4
+
+    @property
+    def stance(self) -> bool:
+        return self in (Domain.STANCE_FREE, Domain.STANCE_LOCKED)
+
+    @property
+    def locked(self) -> bool:
+        return self in (Domain.FLIGHT_LOCKED, Domain.STANCE_LOCKED)
+
+    @property
+    def label(self) -> str:
+        return {1: "flight_locked", 2: "flight_free", 3: "stance_free", 4: "stance_locked"}[
+            self.value
+        ]
+
+
+GROUND, STOP = "ground", "stop"
+CONTACT_ROWS = {GROUND: np.array([1.0, 0.0, 1.0]), STOP: np.array([0.0, 1.0, 0.0])}
+
+
+def contacts_of(domain: Domain) -> tuple[str, ...]:
+    """Active contacts of a domain, in the order of the rows of its Jacobian (eq. 6)."""
+    return {
+        Domain.FLIGHT_LOCKED: (STOP,),
+        Domain.FLIGHT_FREE: (),
+        Domain.STANCE_FREE: (GROUND,),
+        Domain.STANCE_LOCKED: (STOP, GROUND),
+    }[domain]
+
+
+def domain_of(contacts) -> Domain:
+    c = set(contacts)
+    if GROUND in c:
+        return Domain.STANCE_LOCKED if STOP in c else Domain.STANCE_FREE
+    return Domain.FLIGHT_LOCKED if STOP in c else Domain.FLIGHT_FREE
+
+
+def mass_positions_map() -> np.ndarray:
+    """Rows map q' to the vertical velocities of body, mover and foot (explicit positions)."""
+    return np.array([[1.0, 0.0, 0.0], [1.0, -1.0, 0.0], [1.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Energy:
+    kinetic: float
+    gravity: float
+    spring: float
+
+    @property
+    def total(self) -> float:
+        return self.kinetic + self.gravity + self.spring
+
+
+class HopperModel:
+    """Matrices, constraint forces, reset maps, guards and energies of one parameter set."""
+
+    def __init__(self, params: HopperParams):
+        p = params
+        self.params = p
+        masses = np.array([p.m_body, p.m_mover, p.m_foot])
+        T = mass_positions_map()
+        self.M = T.T @ np.diag(masses) @ T
+        self.Minv = np.linalg.inv(self.M)
+        self.C = np.diag([p.c_b, p.c_p, p.c_s])
+        self.K = np.diag([0.0, p.k_p, p.k_s])
+        self.G = np.array([p.m_total * p.g, -p.m_mover * p.g, p.m_foot * p.g])
+        self.B = np.array([0.0, 1.0, 0.0])
+        # Constant offsets of the heights of body, mover, foot (gravity potential).
+        self._height_offsets = np.array([0.0, -p.l_mover, -p.l_leg])
+        self._masses = masses
+
+    # ----------------------------------------------------------------------------------------
+    # continuous dynamics
+    def H(self, q, qd) -> np.ndarray:
+        """Bias vector of eq. (1): C q' + K q + G [N]."""
+        return self.C @ qd + self.K @ q + self.G
+
+    def jacobian(self, domain: Domain) -> np.ndarray:
+        """Constraint Jacobian J_v (eq. 6); shape (n_contacts, 3)."""
+        rows = [CONTACT_ROWS[c] for c in contacts_of(domain)]
+        return np.array(rows).reshape(len(rows), 3)
+
+    def constraint_forces(self, q, qd, u: float, domain: Domain) -> np.ndarray:
+        """F_v of eq. (7) (J_v constant, so its time derivative vanishes) [N]."""
+        J = self.jacobian(domain)
+        if J.shape[0] == 0:
+            return np.zeros(0)
+        rhs = self.B * u - self.H(q, qd)
+        return -np.linalg.solve(J @ self.Minv @ J.T, J @ self.Minv @ rhs)
+
+    def contact_forces(self, q, qd, u: float, domain: Domain) -> dict[str, float]:
+        """Named constraint forces: ``ground`` (up on the foot), ``stop`` (down on the mover)."""
+        lam = self.constraint_forces(q, qd, u, domain)
+        out = {GROUND: 0.0, STOP: 0.0}
+        out.update(dict(zip(contacts_of(domain), lam, strict=True)))
+        return out
+
+    def ground_reaction_force(self, q, qd, u: float, domain: Domain) -> float:
+        return self.contact_forces(q, qd, u, domain)[GROUND] if domain.stance else 0.0
+
+    def acceleration(self, q, qd, u: float, domain: Domain) -> np.ndarray:
+        """q'' of eq. (4)-(5) in the given domain [m/s^2]."""
+        J = self.jacobian(domain)
+        rhs = self.B * u - self.H(q, qd)
+        if J.shape[0]:
+            rhs = rhs + J.T @ self.constraint_forces(q, qd, u, domain)
+        return self.Minv @ rhs
+
+    def affine_flow(self, domain: Domain, kp: float = 0.0, kd: float = 0.0):
+        """The flow of a domain as ``x' = A x + b_u u + b_0`` with ``x = (q, q')``.
+
+        ``kp``, ``kd`` close a PD loop on y inside the flow: the motor force is
+        ``u - kp*y - kd*y'`` (the reference terms belong in ``u``). Also returns the constraint
+        forces as affine maps ``lambda = L_x x + L_u u + L_0``.
+        """
+        J = self.jacobian(domain)
+        n = J.shape[0]
+        # Projection onto the constrained accelerations: q'' = P M^-1 (B u - H).
+        if n:
+            S = np.linalg.inv(J @ self.Minv @ J.T)
+            P = np.eye(3) - self.Minv @ J.T @ S @ J
+            Lf = -S @ J @ self.Minv  # lambda = Lf (B u - H)
+        else:
+            P = np.eye(3)
+            Lf = np.zeros((0, 3))
+        # Generalized force (B u - H) as an affine map of (x, u).
+        F_x = np.hstack([-self.K, -self.C])
+        F_x[:, 1] -= self.B * kp
+        F_x[:, 4] -= self.B * kd
+        F_u, F_0 = self.B.copy(), -self.G
+        A = np.zeros((6, 6))
+        A[:3, 3:] = np.eye(3)
+        A[3:, :] = P @ self.Minv @ F_x
+        b_u = np.concatenate([np.zeros(3), P @ self.Minv @ F_u])
+        b_0 = np.concatenate([np.zeros(3), P @ self.Minv @ F_0])
+        return A, b_u, b_0, (Lf @ F_x, Lf @ F_u, Lf @ F_0)
+
+    # ----------------------------------------------------------------------------------------
+    # discrete dynamics
+    def impulse(self, qd, contacts) -> np.ndarray:
+        """Impulses [N s] of a plastic impact onto the contact set (eq. 8)."""
+        J = np.array([CONTACT_ROWS[c] for c in contacts]).reshape(len(contacts), 3)
+        if J.shape[0] == 0:
+            return np.zeros(0)
+        return -np.linalg.solve(J @ self.Minv @ J.T, J @ qd)
+
+    def reset_map(self, qd, domain_plus: Domain) -> np.ndarray:
+        """Post-impact velocities of eq. (8) with the Jacobian of the domain entered."""
+        J = self.jacobian(domain_plus)
+        if J.shape[0] == 0:
+            return np.array(qd, dtype=float)
+        Delta = np.eye(3) - self.Minv @ J.T @ np.linalg.solve(J @ self.Minv @ J.T, J)
+        return Delta @ qd
+
+    def impact_energy_loss(self, qd, domain_plus: Domain) -> float:
+        """Kinetic energy lost in the plastic impact, analytically:
+        ``1/2 (J q'-)^T (J M^-1 J^T)^-1 (J q'-)`` [J]."""
+        J = self.jacobian(domain_plus)
+        if J.shape[0] == 0:
+            return 0.0
+        v = J @ qd
+        return 0.5 * float(v @ np.linalg.solve(J @ self.Minv @ J.T, v))
+
+    # ----------------------------------------------------------------------------------------
+    # guards (each is positive while its domain is valid)
+    def foot_height(self, q) -> float:
+        """Height of the foot sole above the ground [m]: touchdown when it reaches 0."""
+        return float(q[0] + q[2] - self.params.l_leg)
+
+    def foot_velocity(self, qd) -> float:
+        return float(qd[0] + qd[2])
+
+    def momentum(self, qd) -> float:
+        """Total vertical momentum [kg m/s]; apex where it crosses zero going down."""
+        return float(self.M[0] @ qd)
+
+    def mover_height(self, q) -> float:
+        return float(q[0] - q[1] - self.params.l_mover)
+
+    # ----------------------------------------------------------------------------------------
+    # energy
+    def energy(self, q, qd) -> Energy:
+        """Kinetic, gravity (heights above the ground) and spring energy [J]."""
+        q, qd = np.asarray(q, float), np.asarray(qd, float)
+        heights = mass_positions_map() @ q + self._height_offsets
+        return Energy(
+            kinetic=0.5 * float(qd @ self.M @ qd),
+            gravity=float(self.params.g * self._masses @ heights),
+            spring=0.5 * float(q @ self.K @ q),
+        )
+
+    def power_balance(self, q, qd, u: float) -> tuple[float, float]:
+        """(actuator power u*y', damping dissipation q'^T C q') [W]."""
+        return float(u * qd[1]), float(qd @ self.C @ qd)
+
+    # ----------------------------------------------------------------------------------------
+    # which domain is consistent with a state
+    def consistent_domain(self, q, qd, u: float, tol: float = 1e-9) -> Domain:
+        """The domain whose contacts are consistent at a state where the gaps are closed.
+
+        A contact is a candidate if its gap is closed (<= tol) and its velocity is not
+        separating. Among candidate subsets the one is chosen whose contact forces are all
+        compressive and whose released contacts accelerate apart (a small enumeration of the
+        linear complementarity problem; at most four subsets).
+        """
+        gaps = {GROUND: self.foot_height(q), STOP: float(q[1])}
+        vel = {GROUND: self.foot_velocity(qd), STOP: float(qd[1])}
+        cand = [c for c in (STOP, GROUND) if gaps[c] <= tol and vel[c] <= tol]
+        subsets = [()]
+        for c in cand:
+            subsets += [(*s, c) for s in subsets]
+        for subset in sorted(subsets, key=len, reverse=True):
+            d = domain_of(subset)
+            forces = self.contact_forces(q, qd, u, d)
+            if any(forces[c] < -tol for c in subset):
+                continue
+            acc = self.acceleration(q, qd, u, d)
+            gap_acc = {GROUND: acc[0] + acc[2], STOP: acc[1]}
+            if any(gap_acc[c] < -tol for c in cand if c not in subset):
+                continue
+            return d
+        return domain_of(cand)  # degenerate (all tolerances active): keep every contact
+
+    def impact_domain(self, q, qd, contacts, u: float) -> tuple[Domain, np.ndarray]:
+        """Resolve a plastic impact when the given contact(s) close.
+
+        Contacts already active stay candidates; a contact whose impulse would be tensile is
+        dropped (it separates). Returns the domain entered and the post-impact velocities.
+        """
+        active = list(contacts)
+        while True:
+            lam = self.impulse(qd, active)
+            bad = [c for c, li in zip(active, lam, strict=True) if li < -1e-12]
+            if not bad:
+                break
+            active.remove(bad[0])
+        qd_plus = self.reset_map(qd, domain_of(active))
+        return self.consistent_domain(q, qd_plus, u), qd_plus

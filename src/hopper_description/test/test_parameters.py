@@ -1,0 +1,120 @@
+"""Parameter table and YAML validation: good files load, bad files name field, value, range."""
+
+import math
+
+import pytest
+import yaml
+
+from hopper_description.parameters import (
+    NAMES,
+    PARAMETER_TABLE,
+    ParameterError,
+    config_dir,
+    default_params,
+    load_params,
+    table_markdown,
+)
+
+
+def test_defaults_load_and_lie_in_their_table_ranges():
+    for model in ("double", "single"):
+        p = default_params(model)
+        assert p.model == model
+        for spec in PARAMETER_TABLE:
+            assert spec.min <= getattr(p, spec.name) <= spec.max, spec.name
+    assert default_params("single").k_p == 0.0
+    assert default_params("double").k_p > 0.0
+
+
+def test_table_defaults_equal_the_double_spring_file():
+    p = default_params("double")
+    for spec in PARAMETER_TABLE:
+        assert getattr(p, spec.name) == pytest.approx(spec.default), spec.name
+
+
+def test_hash_depends_on_values_only():
+    a, b = default_params("double"), default_params("double")
+    assert a.hash == b.hash and len(a.hash) == 16
+    assert a.replace(k_s=7401.0).hash != a.hash
+
+
+def _write(tmp_path, data):
+    f = tmp_path / "p.yaml"
+    f.write_text(yaml.safe_dump(data))
+    return f
+
+
+def _base():
+    return yaml.safe_load((config_dir() / "double_spring.yaml").read_text())
+
+
+@pytest.mark.parametrize(
+    "change, must_contain",
+    [
+        ({"m_body": -1.0}, ["m_body", "-1", "allowed range [0.01, 50] kg"]),
+        ({"k_s": float("nan")}, ["k_s", "nan", "allowed range"]),
+        ({"c_b": "soft"}, ["c_b", "'soft'", "allowed range"]),
+        ({"c_p": True}, ["c_p", "True"]),
+        ({"f_peak": 1e9}, ["f_peak", "1e+09", "[1, 10000] N"]),
+        ({"delta_max": 2.0}, ["delta_max", "2", "allowed range [-1, 1] m"]),
+        ({"y_stroke": 0.0}, ["y_stroke", "0", "allowed range [0.001, 1] m"]),
+        ({"f_continuous": 500.0}, ["f_continuous", "500", "f_peak"]),
+        ({"model": "triple"}, ["model", "triple", "double"]),
+    ],
+)
+def test_bad_values_name_field_value_and_range(tmp_path, change, must_contain):
+    data = _base()
+    data.update(change)
+    with pytest.raises(ParameterError) as e:
+        load_params(_write(tmp_path, data))
+    for s in must_contain:
+        assert s in str(e.value), (s, str(e.value))
+
+
+def test_range_of_motion_min_above_max(tmp_path):
+    data = _base()
+    data.update(delta_min=0.05, delta_max=0.02)
+    with pytest.raises(ParameterError, match=r"'delta_min': value 0.05 m is not below delta_max"):
+        load_params(_write(tmp_path, data))
+    data.update(delta_min=0.01, delta_max=0.02)
+    with pytest.raises(ParameterError, match="must contain the relaxed spring"):
+        load_params(_write(tmp_path, data))
+
+
+def test_missing_and_unknown_fields(tmp_path):
+    data = _base()
+    del data["k_s"]
+    with pytest.raises(ParameterError, match=r"missing parameter\(s\) \['k_s'\]"):
+        load_params(_write(tmp_path, data))
+    data = _base()
+    data["k_z"] = 1.0
+    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['k_z'\]"):
+        load_params(_write(tmp_path, data))
+
+
+def test_single_model_rejects_parallel_spring(tmp_path):
+    data = yaml.safe_load((config_dir() / "single_spring.yaml").read_text())
+    data["k_p"] = 100.0
+    with pytest.raises(ParameterError, match="k_p"):
+        load_params(_write(tmp_path, data))
+
+
+def test_unreadable_and_invalid_yaml(tmp_path):
+    with pytest.raises(ParameterError, match="cannot read"):
+        load_params(tmp_path / "nope.yaml")
+    f = tmp_path / "bad.yaml"
+    f.write_text("m_body: [1, 2\n")
+    with pytest.raises(ParameterError, match="not valid YAML"):
+        load_params(f)
+
+
+def test_table_markdown_lists_every_parameter():
+    md = table_markdown()
+    assert all(f"`{n}`" in md for n in NAMES)
+    assert not any(math.isnan(s.default) for s in PARAMETER_TABLE)
+
+
+def test_message_fields_equal_the_table():
+    msg = pytest.importorskip("hopper_msgs.msg")
+    fields = set(msg.HopperParameters.get_fields_and_field_types())
+    assert fields - {"model", "parameter_hash", "source"} == set(NAMES)

@@ -1,0 +1,531 @@
+"""Exact hybrid integrator of the hopper (ROS-free).
+
+Between events every flow is linear time-invariant (:meth:`HopperModel.affine_flow`) and the
+input is piecewise linear on a grid, so the flow over one grid step is an exact matrix
+exponential of the augmented state ``X = (q, q', u, du/dt, 1)``:
+
+* full grid steps are propagated in chunks: with ``E = expm(A_bar h)`` the states at the ends
+  of K steps are ``E^k X_0`` plus a convolution of the input jumps with ``E^k e_u``, a few
+  vectorized numpy operations for the whole chunk;
+* every guard (gaps, contact forces, apex momentum) is linear in ``X``; a crossing is found
+  from the signs at the step ends, and a grazing double crossing inside a step from the cubic
+  Hermite interpolant of the guard (its time derivative is linear in ``X`` too);
+* the event time is the root of the guard's Taylor series in time (the series of the exact
+  solution: its coefficients are ``r A_bar^m X``, converged to machine precision because the
+  step length is at most ``0.5 / spectral radius``), refined by safeguarded Newton;
+* impacts use the model's reset maps; the domain after an event is the one whose contact
+  forces are consistent (:meth:`HopperModel.consistent_domain`).
+
+Inputs: :class:`ZeroOrderHold` (one force per control period, absolute time) and
+:class:`Playback` (a force profile against time since touchdown, reset at every touchdown,
+optionally with continuous PD on y toward a reference, folded exactly into the flow).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from hopper_description.model import GROUND, STOP, Domain, HopperModel, contacts_of, domain_of
+
+NX = 9  # augmented state size
+IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
+CHUNK = 64  # grid steps propagated at once
+TAYLOR_TERMS = 20
+MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
+
+EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP}
+EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP}
+
+
+@dataclass
+class Event:
+    """A discrete event: time [s], kind, domains, states before/after (q, q')."""
+
+    t: float
+    kind: str  # touchdown | liftoff | unlock | lock | apex | stroke_limit
+    domain_before: Domain
+    domain_after: Domain
+    x_minus: np.ndarray
+    x_plus: np.ndarray
+    energy_loss: float = 0.0  # [J] kinetic energy lost in the impact (analytic)
+    hop: int = 0  # touchdowns so far (after this event)
+
+
+@dataclass
+class Trajectory:
+    """Samples at grid points and at both sides of every event."""
+
+    t: np.ndarray
+    x: np.ndarray  # (N, 6): q, q'
+    u: np.ndarray  # (N,) motor force acting at the sample [N]
+    domain: np.ndarray  # (N,) Domain values
+    events: list[Event] = field(default_factory=list)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:, :3]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.x[:, 3:]
+
+    def events_of(self, kind: str) -> list[Event]:
+        return [e for e in self.events if e.kind == kind]
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs
+class ZeroOrderHold:
+    """One force per control period from t = 0 (``forces[k]`` on ``[k h, (k+1) h)``), 0 after."""
+
+    def __init__(self, forces, period: float):
+        self.forces = np.asarray(forces, dtype=float)
+        self.period = float(period)
+
+    def grid(self, t_td):
+        return 0.0, self.period
+
+    def values(self, t_td, idx: np.ndarray):
+        u = np.zeros(len(idx))
+        ok = (idx >= 0) & (idx < len(self.forces))
+        u[ok] = self.forces[idx[ok]]
+        zeros = np.zeros(len(idx))
+        return u, zeros, zeros, zeros
+
+
+class Playback:
+    """Open-loop playback of a force profile against time since touchdown (time reset).
+
+    ``forces[i]`` is the force at ``tau = i * step`` after the latest touchdown, linear in
+    between, 0 after the last knot and before the first touchdown. With ``kp``/``kd`` > 0 a
+    continuous PD loop on y toward ``y_ref``/``yd_ref`` (same knots) runs while the profile
+    plays: ``u = u_ff + kp (y_ref - y) + kd (yd_ref - y')``.
+    """
+
+    def __init__(self, forces, step: float, y_ref=None, yd_ref=None, kp=0.0, kd=0.0):
+        self.forces = np.asarray(forces, dtype=float)
+        self.step = float(step)
+        n = len(self.forces)
+        self.y_ref = np.zeros(n) if y_ref is None else np.asarray(y_ref, float)
+        self.yd_ref = np.zeros(n) if yd_ref is None else np.asarray(yd_ref, float)
+        self.kp, self.kd = float(kp), float(kd)
+        # The PD terms of the reference act like a feedforward force: fold them in.
+        self._ff = self.forces + self.kp * self.y_ref + self.kd * self.yd_ref
+
+    @classmethod
+    def from_function(cls, f, duration: float, step: float, **kw) -> Playback:
+        n = max(1, round(duration / step))
+        return cls([f(i * step) for i in range(n + 1)], duration / n, **kw)
+
+    @property
+    def duration(self) -> float:
+        return (len(self.forces) - 1) * self.step
+
+    def grid(self, t_td):
+        return (0.0 if t_td is None else t_td), self.step
+
+    def values(self, t_td, idx: np.ndarray):
+        n = len(self._ff)
+        active = (idx >= 0) & (idx < n - 1) & (t_td is not None)
+        u = np.zeros(len(idx))
+        s = np.zeros(len(idx))
+        i = idx[active]
+        u[active] = self._ff[i]
+        s[active] = (self._ff[i + 1] - self._ff[i]) / self.step
+        kp = np.where(active, self.kp, 0.0)
+        kd = np.where(active, self.kd, 0.0)
+        return u, s, kp, kd
+
+
+# ---------------------------------------------------------------------------------------------
+class _Flow:
+    """Augmented linear flow of one domain (and PD gains) with its guards and caches."""
+
+    def __init__(self, model: HopperModel, domain: Domain, kp: float, kd: float):
+        A, b_u, b_0, (L_x, L_u, L_0) = model.affine_flow(domain, kp, kd)
+        Ab = np.zeros((NX, NX))
+        Ab[:6, :6], Ab[:6, IU], Ab[:6, I1] = A, b_u, b_0
+        Ab[IU, IS] = 1.0
+        self.A_bar = Ab
+        self.domain = domain
+        self.kp, self.kd = kp, kd
+        p = model.params
+        rows, kinds = [], []
+        active = contacts_of(domain)
+        for c, kind in ((GROUND, "touchdown"), (STOP, "lock")):
+            if c not in active:
+                r = np.zeros(NX)
+                if c == GROUND:
+                    r[[0, 2]], r[I1] = 1.0, -p.l_leg
+                else:
+                    r[1] = 1.0
+                rows.append(r)
+                kinds.append(kind)
+        for i, c in enumerate(active):
+            r = np.zeros(NX)
+            r[:6], r[IU], r[I1] = L_x[i], L_u[i], L_0[i]
+            # PD acts on the motor force, which enters lambda through L_u as well.
+            r[1] -= L_u[i] * kp
+            r[4] -= L_u[i] * kd
+            rows.append(r)
+            kinds.append("liftoff" if c == GROUND else "unlock")
+        if not domain.stance:
+            r = np.zeros(NX)
+            r[3:6] = model.M[0]
+            rows.append(r)
+            kinds.append("apex")
+        r = np.zeros(NX)
+        r[1], r[I1] = -1.0, p.y_stroke
+        rows.append(r)
+        kinds.append("stroke_limit")
+        self.R = np.array(rows)
+        self.Rd = self.R @ Ab
+        self.kinds = kinds
+        self.kinds_arr = np.array(kinds)
+        # Zero tolerance per guard: 1e-9 N for forces, 1e-12 m (or kg m/s) for the others.
+        self.tol = np.array([1e-9 if k in ("liftoff", "unlock") else 1e-12 for k in kinds])
+        self.release = [i for i, k in enumerate(kinds) if k in EVENT_RELEASE]
+        self.is_release = np.array([k in EVENT_RELEASE for k in kinds])
+        self.rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-9)
+        T = np.empty((TAYLOR_TERMS, NX, NX))
+        T[0] = np.eye(NX)
+        for m in range(1, TAYLOR_TERMS):
+            T[m] = Ab @ T[m - 1] / m
+        self.T = T
+        self.RT = np.einsum("gi,mij->gmj", self.R, T)  # guard Taylor rows
+        self._chunks: dict[float, tuple] = {}
+
+    def max_step(self) -> float:
+        return MAX_RHO_H / self.rho
+
+    def chunk_tables(self, h: float):
+        """Powers E^k (k = 0..CHUNK) and the convolution kernels of u and du/dt jumps."""
+        key = round(h, 15)
+        tab = self._chunks.get(key)
+        if tab is None:
+            E = scipy.linalg.expm(self.A_bar * h)
+            P = np.empty((CHUNK + 1, NX, NX))
+            P[0] = np.eye(NX)
+            for k in range(1, CHUNK + 1):
+                P[k] = E @ P[k - 1]
+            # Kernel[k, j] = P[k + 1 - j][:, col] for 1 <= j <= k (jump at the start of step j).
+            k_idx, j_idx = np.meshgrid(np.arange(CHUNK), np.arange(CHUNK), indexing="ij")
+            lag = k_idx + 1 - j_idx
+            mask = (j_idx >= 1) & (j_idx <= k_idx)
+            Ku = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IU], 0.0)
+            Ks = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IS], 0.0)
+            tab = (P, Ku, Ks)
+            self._chunks[key] = tab
+        return tab
+
+    def taylor(self, X: np.ndarray) -> np.ndarray:
+        """Taylor coefficients A_bar^m X / m!, m = 0..TAYLOR_TERMS-1 (rows)."""
+        return self.T @ X
+
+    def state_at(self, X: np.ndarray, tau: float) -> np.ndarray:
+        """Exact state after tau seconds (tau <= max_step) from X."""
+        return np.tensordot(tau ** np.arange(TAYLOR_TERMS), self.T, 1) @ X
+
+
+def _root(coef: np.ndarray, lo: float, hi: float) -> float:
+    """Root of the polynomial sum coef[m] tau^m in [lo, hi] with p(lo) > 0 >= p(hi).
+
+    Newton's method safeguarded by bisection; value and slope by one Horner pass over Python
+    floats (a few microseconds for the 20 terms).
+    """
+    c = coef.tolist()[::-1]
+    tau = hi
+    for _ in range(60):
+        f, df = c[0], 0.0
+        for ci in c[1:]:
+            df = df * tau + f
+            f = f * tau + ci
+        if f > 0:
+            lo = tau
+        else:
+            hi = tau
+        tau_n = tau - f / df if df != 0 else 0.5 * (lo + hi)
+        if not lo < tau_n < hi:
+            tau_n = 0.5 * (lo + hi)
+        if abs(tau_n - tau) < 1e-15 or hi - lo < 1e-15:
+            return tau_n
+        tau = tau_n
+    return tau
+
+
+def _hermite_dip(g0, g1, d0, d1, h):
+    """Steps whose cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
+    # p(s) = a s^3 + b s^2 + c s + g0 on s in [0, 1] (time s*h)
+    c = d0 * h
+    b = 3 * (g1 - g0) - 2 * d0 * h - d1 * h
+    a = 2 * (g0 - g1) + d0 * h + d1 * h
+    disc = b * b - 3 * a * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        s1 = np.where(a != 0, (-b + sq) / (3 * a), -c / (2 * b))
+        s2 = np.where(a != 0, (-b - sq) / (3 * a), -c / (2 * b))
+    dip = np.zeros(g0.shape, bool)
+    for s in (s1, s2):
+        inside = (disc >= 0) & (s > 0) & (s < 1)
+        val = ((a * s + b) * s + c) * s + g0
+        dip |= inside & (val <= 0)
+    return dip
+
+
+# ---------------------------------------------------------------------------------------------
+class HybridSimulator:
+    """Stateful hybrid simulation of one hopper; :meth:`run` for batch, :meth:`advance` for
+    one zero-order-hold period at a time (the simulator node)."""
+
+    def __init__(self, model: HopperModel, x0, domain: Domain | None = None, t0: float = 0.0):
+        self.model = model
+        self._flows: dict[tuple, _Flow] = {}
+        self.reset(x0, domain, t0)
+
+    def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
+        x0 = np.asarray(x0, dtype=float)
+        self.t = float(t0)
+        self.X = np.zeros(NX)
+        self.X[:6], self.X[I1] = x0, 1.0
+        self.domain = (
+            self.model.consistent_domain(x0[:3], x0[3:], 0.0, tol=1e-9)
+            if domain is None
+            else Domain(domain)
+        )
+        self.t_touchdown: float | None = None
+        self.hops = 0
+        self.n_apex = 0
+        self._rec: list[tuple] = []
+        self.events: list[Event] = []
+        self._just_fired: str | None = None
+        self._record(self.X, self.domain, self.t)
+
+    def flow(self, domain: Domain, kp: float = 0.0, kd: float = 0.0) -> _Flow:
+        key = (domain, kp, kd)
+        f = self._flows.get(key)
+        if f is None:
+            f = self._flows[key] = _Flow(self.model, domain, kp, kd)
+        return f
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.X[:6].copy()
+
+    # -- recording ----------------------------------------------------------------------------
+    def _record(self, X, domain, t, kp=0.0, kd=0.0):
+        """Record one state (X of shape (9,)) or a block (X of shape (K, 9), t of shape K)."""
+        X = np.atleast_2d(X)
+        self._rec.append(
+            (np.atleast_1d(t), X[:, :6].copy(), X[:, IU] - kp * X[:, 1] - kd * X[:, 4], domain)
+        )
+
+    def trajectory(self) -> Trajectory:
+        if not self._rec:
+            return Trajectory(np.zeros(0), np.zeros((0, 6)), np.zeros(0), np.zeros(0, int))
+        t = np.concatenate([r[0] for r in self._rec])
+        return Trajectory(
+            t,
+            np.concatenate([r[1] for r in self._rec]),
+            np.concatenate([r[2] for r in self._rec]),
+            np.concatenate([np.full(len(r[0]), int(r[3])) for r in self._rec]),
+            list(self.events),
+        )
+
+    # -- public stepping ----------------------------------------------------------------------
+    def advance(self, u: float, period: float, record: bool = True) -> list[Event]:
+        """Advance ``period`` seconds with constant motor force ``u`` (zero-order hold)."""
+        n_ev = len(self.events)
+        t_end = self.t + period
+        while t_end - self.t > 1e-12:
+            length = t_end - self.t
+            full = abs(length - period) < 1e-12  # cached exponential of the full period
+            self._segment(length, np.array([u]), np.zeros(1), 0.0, 0.0, record, chunk=full)
+        return self.events[n_ev:]
+
+    def run(self, inputs, t_end: float, max_apex: int | None = None, record: bool = True):
+        """Simulate until ``t_end`` [s] or the ``max_apex``-th apex; returns the trajectory."""
+        while t_end - self.t > 1e-12:
+            if max_apex is not None and self.n_apex >= max_apex:
+                break
+            origin, h = inputs.grid(self.t_touchdown)
+            pos = (self.t - origin) / h
+            i0 = math.floor(pos + 1e-9)
+            off = self.t - (origin + i0 * h)
+            if off > 1e-12:  # off the grid after an event: finish the current grid step
+                u, s, kp, kd = inputs.values(self.t_touchdown, np.array([i0]))
+                u = u + s * off
+                length = min(h - off, t_end - self.t)
+                self._segment(length, u, s, kp[0], kd[0], record, max_apex)
+                continue
+            n = min(CHUNK, max(1, math.floor((t_end - self.t) / h + 1e-9)))
+            if (t_end - self.t) < h - 1e-12:
+                u, s, kp, kd = inputs.values(self.t_touchdown, np.array([i0]))
+                self._segment(t_end - self.t, u, s, kp[0], kd[0], record, max_apex)
+                continue
+            u, s, kp, kd = inputs.values(self.t_touchdown, np.arange(i0, i0 + n))
+            same = (kp == kp[0]) & (kd == kd[0])
+            n = int(np.argmin(same)) if not same.all() else n
+            self._segment(h, u[:n], s[:n], kp[0], kd[0], record, max_apex, chunk=True)
+        return self.trajectory()
+
+    # -- core ---------------------------------------------------------------------------------
+    def _segment(self, h, us, ss, kp, kd, record, max_apex=None, chunk=False):
+        """Propagate len(us) steps of length h from the current state; stop at the first event.
+
+        Steps longer than the flow's exact Taylor range are split (same input, continued).
+        """
+        flow = self.flow(self.domain, kp, kd)
+        hmax = flow.max_step()
+        if h > hmax * (1 + 1e-12):
+            m = math.ceil(h / hmax - 1e-9)
+            hs = h / m
+            us = (us[:, None] + ss[:, None] * hs * np.arange(m)[None, :]).ravel()
+            ss = np.repeat(ss, m)
+            h = hs
+            chunk = True
+        K = len(us)
+        X0 = self.X.copy()
+        X0[IU], X0[IS] = us[0], ss[0]
+        # A new input can make a contact force tensile at once: release before moving on.
+        g_rel = flow.R[flow.release] @ X0
+        if len(g_rel) and g_rel.min() < -1e-9:
+            self._fire(flow, flow.release[int(np.argmin(g_rel))], X0, kp, kd, record, max_apex)
+            return
+        if chunk:
+            P, Ku, Ks = flow.chunk_tables(h)
+            K = min(K, CHUNK)
+            du = np.zeros(K)
+            dsl = np.zeros(K)
+            du[1:] = us[1:K] - (us[: K - 1] + ss[: K - 1] * h)
+            dsl[1:] = ss[1:K] - ss[: K - 1]
+            Xe = P[1 : K + 1] @ X0
+            if np.any(du) or np.any(dsl):
+                Xe += np.einsum("kjc,j->kc", Ku[:K, :K], du) + np.einsum(
+                    "kjc,j->kc", Ks[:K, :K], dsl
+                )
+            Xs = np.empty((K, NX))
+            Xs[0] = X0
+            Xs[1:] = Xe[:-1]
+            Xs[1:, IU] += du[1:]
+            Xs[1:, IS] += dsl[1:]
+        else:
+            Xe = flow.state_at(X0, h)[None, :]
+            Xs = X0[None, :]
+            K = 1
+        Gs, Ge = Xs @ flow.R.T, Xe @ flow.R.T
+        Ds, De = Xs @ flow.Rd.T, Xe @ flow.Rd.T
+        # A guard is armed while positive, or at zero and decreasing (a contact force that
+        # starts at exactly zero and turns tensile at once), except the guard that just fired.
+        armed = Gs > flow.tol
+        at_zero = (np.abs(Gs[0]) <= flow.tol) & (Ds[0] < 0) & flow.is_release
+        if self._just_fired is not None:
+            at_zero &= flow.kinds_arr != self._just_fired
+        armed[0] |= at_zero
+        self._just_fired = None
+        cross = armed & (Ge <= 0)
+        cand = armed & (Ge > 0) & (Ds < 0) & (De > 0)
+        if cand.any():
+            ci = np.nonzero(cand)
+            cross[ci] = _hermite_dip(Gs[ci], Ge[ci], Ds[ci], De[ci], h)
+        # Jump crossings at grid points (a force guard jumping with u).
+        jump = np.zeros_like(cross)
+        if K > 1:
+            jump[1:] = (Ge[:-1] > 0) & (Gs[1:] <= 0)
+        steps_with = np.flatnonzero(cross.any(axis=1) | jump.any(axis=1))
+        k_ev = int(steps_with[0]) if len(steps_with) else K
+        # Accept the steps before the event.
+        if record and k_ev:
+            self._record(Xe[:k_ev], self.domain, self.t + h * np.arange(1, k_ev + 1), kp, kd)
+        self.t += h * k_ev
+        if k_ev == K:
+            self.X = Xe[K - 1].copy()
+            return
+        if jump[k_ev].any():
+            g_idx = int(np.flatnonzero(jump[k_ev])[0])
+            self._fire(flow, g_idx, Xs[k_ev], kp, kd, record, max_apex)
+            return
+        # Locate the earliest root inside step k_ev.
+        best_tau, best_g = None, None
+        for g_idx in np.flatnonzero(cross[k_ev]):
+            coef = flow.RT[g_idx] @ Xs[k_ev]
+            if Gs[k_ev, g_idx] <= 0:
+                tau = 0.0
+            elif Ge[k_ev, g_idx] <= 0:
+                tau = _root(coef, 0.0, h)
+            else:  # grazing dip: bracket at the interpolant's minimum, confirm exactly
+                ts = np.linspace(0.0, h, 33)
+                vals = np.polyval(coef[::-1], ts)
+                neg = np.flatnonzero(vals <= 0)
+                if not len(neg):
+                    continue
+                tau = _root(coef, ts[neg[0] - 1], ts[neg[0]])
+            if best_tau is None or tau < best_tau:
+                best_tau, best_g = tau, int(g_idx)
+        if best_tau is None:  # false alarm of the interpolant: accept the step
+            self.t += h
+            self.X = Xe[k_ev].copy()
+            if record:
+                self._record(Xe[k_ev], self.domain, self.t, kp, kd)
+            return
+        Xev = flow.state_at(Xs[k_ev], best_tau)
+        self.t += best_tau
+        self._fire(flow, best_g, Xev, kp, kd, record, max_apex)
+
+    def _fire(self, flow: _Flow, g_idx: int, Xev: np.ndarray, kp, kd, record, max_apex):
+        """Apply the event of guard g_idx at state Xev (time self.t)."""
+        kind = flow.kinds[g_idx]
+        m = self.model
+        X = Xev.copy()
+        u_now = X[IU] - kp * X[1] - kd * X[4]
+        before = self.domain
+        x_minus = X[:6].copy()
+        loss = 0.0
+        if record:
+            self._record(X, before, self.t, kp, kd)
+        if kind in EVENT_IMPACT:
+            c = EVENT_IMPACT[kind]
+            if c == GROUND:
+                X[2] = m.params.l_leg - X[0]  # exactly on the ground
+            else:
+                X[1] = 0.0  # exactly on the stop
+            closing = (*contacts_of(before), c)
+            q, qd = X[:3], X[3:6]
+            after, qd_plus = m.impact_domain(q, qd, closing, u_now)
+            e_before = 0.5 * qd @ m.M @ qd
+            X[3:6] = qd_plus
+            loss = float(e_before - 0.5 * qd_plus @ m.M @ qd_plus)
+            if kind == "touchdown":
+                self.hops += 1
+                self.t_touchdown = self.t
+        elif kind in EVENT_RELEASE:
+            c = EVENT_RELEASE[kind]
+            after = domain_of(set(contacts_of(before)) - {c})
+        else:  # apex, stroke_limit: recorded, no change of domain
+            after = before
+            if kind == "apex":
+                self.n_apex += 1
+        self.domain = after
+        self.X = X
+        self._just_fired = kind
+        self.events.append(
+            Event(self.t, kind, before, after, x_minus, X[:6].copy(), loss, self.hops)
+        )
+        if record and (after != before or kind in EVENT_IMPACT):
+            self._record(X, after, self.t, kp, kd)
+
+
+# ---------------------------------------------------------------------------------------------
+def apex_state(model: HopperModel, clearance: float) -> np.ndarray:
+    """Rest state at an apex of the given foot clearance [m]: springs relaxed, all at rest."""
+    p = model.params
+    return np.array([clearance + p.l_leg, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def simulate(model: HopperModel, x0, inputs, t_end: float, domain=None, max_apex=None):
+    """Batch simulation from ``x0`` (q, q') with the given input; returns a Trajectory."""
+    sim = HybridSimulator(model, x0, domain)
+    return sim.run(inputs, t_end, max_apex=max_apex)
