@@ -207,7 +207,7 @@ def config_dir() -> Path:
         from ament_index_python.packages import get_package_share_directory
 
         return Path(get_package_share_directory("hopper_description")) / "config"
-    except Exception as e:  # noqa: BLE001 - any failure means: not found
+    except Exception as e:
         raise FileNotFoundError("hopper_description config directory not found") from e
 
 

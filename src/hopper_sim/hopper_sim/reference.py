@@ -74,9 +74,7 @@ def reference_simulate(model, x0, forces, period, t_end, rtol=1e-12, atol=1e-13)
                 i = kinds.index(skip_kind)
                 del evs[i], kinds[i]
             skip_kind = None
-            sol = solve_ivp(
-                rhs, (t, t_next), x, method="DOP853", rtol=rtol, atol=atol, events=evs
-            )
+            sol = solve_ivp(rhs, (t, t_next), x, method="DOP853", rtol=rtol, atol=atol, events=evs)
             t, x = float(sol.t[-1]), sol.y[:, -1].copy()
             ts.append(t)
             xs.append(x.copy())

@@ -40,9 +40,10 @@ def test_energy_conserved_in_undamped_flows_and_lost_exactly_at_impacts(undamped
     for ev in tr.events:
         if ev.kind in ("touchdown", "lock"):
             analytic = m.impact_energy_loss(ev.x_minus[3:], _contacts_domain(ev))
-            drop = m.energy(ev.x_minus[:3], ev.x_minus[3:]).total - m.energy(
-                ev.x_plus[:3], ev.x_plus[3:]
-            ).total
+            drop = (
+                m.energy(ev.x_minus[:3], ev.x_minus[3:]).total
+                - m.energy(ev.x_plus[:3], ev.x_plus[3:]).total
+            )
             assert drop == pytest.approx(analytic, rel=1e-9, abs=1e-12)
             assert ev.energy_loss == pytest.approx(analytic, rel=1e-9, abs=1e-12)
 
