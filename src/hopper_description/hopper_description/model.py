@@ -16,9 +16,13 @@ From the Lagrangian with these explicit positions (:func:`mass_positions_map`):
 ``H = C q' + K q + G`` is the paper's bias vector. Two unilateral contacts:
 
 * ``GROUND``: foot on the ground, ``z_b + delta = l_leg``, row ``[1, 0, 1]``, force >= 0 up,
-* ``STOP``: mover on its hardstop, ``y = 0``, row ``[0, 1, 0]``, force >= 0 pushes it down.
+* ``STOP``: mover on its hardstop, ``y = 0``, row ``[0, 1, 0]``, force >= 0 pushes it down,
+* ``BOTTOM``: mover at the lower end of its travel, ``y = y_stroke``, row ``[0, -1, 0]``,
+  force >= 0 pushes it up. The paper's cycles never reach it; it keeps a mover that nothing
+  holds (zero force on the single-spring robot, a failed controller) inside the body.
 
-Domains (paper Fig. 3) are the four contact sets. Every flow is linear time-invariant.
+Domains (paper Fig. 3) are the four contact sets of ground and hardstop, plus two with the
+mover at its lower end (5: flight, 6: stance). Every flow is linear time-invariant.
 """
 
 from __future__ import annotations
@@ -38,24 +42,36 @@ class Domain(IntEnum):
     FLIGHT_FREE = 2  # D2
     STANCE_FREE = 3  # D3
     STANCE_LOCKED = 4  # D4
+    FLIGHT_BOTTOM = 5  # flight, mover at the lower end of its travel
+    STANCE_BOTTOM = 6  # stance, mover at the lower end of its travel
 
     @property
     def stance(self) -> bool:
-        return self in (Domain.STANCE_FREE, Domain.STANCE_LOCKED)
+        return self in (Domain.STANCE_FREE, Domain.STANCE_LOCKED, Domain.STANCE_BOTTOM)
 
     @property
     def locked(self) -> bool:
+        """Mover on its hardstop (y = 0)."""
         return self in (Domain.FLIGHT_LOCKED, Domain.STANCE_LOCKED)
 
     @property
     def label(self) -> str:
-        return {1: "flight_locked", 2: "flight_free", 3: "stance_free", 4: "stance_locked"}[
-            self.value
-        ]
+        return {
+            1: "flight_locked",
+            2: "flight_free",
+            3: "stance_free",
+            4: "stance_locked",
+            5: "flight_bottom",
+            6: "stance_bottom",
+        }[self.value]
 
 
-GROUND, STOP = "ground", "stop"
-CONTACT_ROWS = {GROUND: np.array([1.0, 0.0, 1.0]), STOP: np.array([0.0, 1.0, 0.0])}
+GROUND, STOP, BOTTOM = "ground", "stop", "bottom"
+CONTACT_ROWS = {
+    GROUND: np.array([1.0, 0.0, 1.0]),
+    STOP: np.array([0.0, 1.0, 0.0]),
+    BOTTOM: np.array([0.0, -1.0, 0.0]),
+}
 
 
 def contacts_of(domain: Domain) -> tuple[str, ...]:
@@ -65,13 +81,21 @@ def contacts_of(domain: Domain) -> tuple[str, ...]:
         Domain.FLIGHT_FREE: (),
         Domain.STANCE_FREE: (GROUND,),
         Domain.STANCE_LOCKED: (STOP, GROUND),
+        Domain.FLIGHT_BOTTOM: (BOTTOM,),
+        Domain.STANCE_BOTTOM: (BOTTOM, GROUND),
     }[domain]
 
 
 def domain_of(contacts) -> Domain:
     c = set(contacts)
+    if STOP in c and BOTTOM in c:
+        raise ValueError("the mover cannot touch both ends of its travel")
     if GROUND in c:
+        if BOTTOM in c:
+            return Domain.STANCE_BOTTOM
         return Domain.STANCE_LOCKED if STOP in c else Domain.STANCE_FREE
+    if BOTTOM in c:
+        return Domain.FLIGHT_BOTTOM
     return Domain.FLIGHT_LOCKED if STOP in c else Domain.FLIGHT_FREE
 
 
@@ -131,7 +155,7 @@ class HopperModel:
     def contact_forces(self, q, qd, u: float, domain: Domain) -> dict[str, float]:
         """Named constraint forces: ``ground`` (up on the foot), ``stop`` (down on the mover)."""
         lam = self.constraint_forces(q, qd, u, domain)
-        out = {GROUND: 0.0, STOP: 0.0}
+        out = {GROUND: 0.0, STOP: 0.0, BOTTOM: 0.0}
         out.update(dict(zip(contacts_of(domain), lam, strict=True)))
         return out
 
@@ -175,6 +199,23 @@ class HopperModel:
         b_0 = np.concatenate([np.zeros(3), P @ self.Minv @ F_0])
         return A, b_u, b_0, (Lf @ F_x, Lf @ F_u, Lf @ F_0)
 
+    def augmented_flow(self, domain: Domain, kp: float = 0.0, kd: float = 0.0):
+        """The flow on the augmented state ``X = (q, q', u, du/dt, 1)``: ``X' = A_bar X``.
+
+        With a piecewise-linear input, one step of length h is exactly ``expm(A_bar h) X``.
+        Also returns the constraint forces as rows on X (``lambda = L_bar X``), with the PD
+        part of the motor force included.
+        """
+        A, b_u, b_0, (L_x, L_u, L_0) = self.affine_flow(domain, kp, kd)
+        Ab = np.zeros((9, 9))
+        Ab[:6, :6], Ab[:6, 6], Ab[:6, 8] = A, b_u, b_0
+        Ab[6, 7] = 1.0
+        Lb = np.zeros((len(L_u), 9))
+        Lb[:, :6], Lb[:, 6], Lb[:, 8] = L_x, L_u, L_0
+        Lb[:, 1] -= L_u * kp
+        Lb[:, 4] -= L_u * kd
+        return Ab, Lb
+
     # ----------------------------------------------------------------------------------------
     # discrete dynamics
     def impulse(self, qd, contacts) -> np.ndarray:
@@ -206,6 +247,14 @@ class HopperModel:
     def foot_height(self, q) -> float:
         """Height of the foot sole above the ground [m]: touchdown when it reaches 0."""
         return float(q[0] + q[2] - self.params.l_leg)
+
+    def gaps(self, q) -> dict[str, float]:
+        """Distances of the three unilateral contacts [m] (closed at 0)."""
+        return {
+            GROUND: self.foot_height(q),
+            STOP: float(q[1]),
+            BOTTOM: float(self.params.y_stroke - q[1]),
+        }
 
     def foot_velocity(self, qd) -> float:
         return float(qd[0] + qd[2])
@@ -243,19 +292,20 @@ class HopperModel:
         compressive and whose released contacts accelerate apart (a small enumeration of the
         linear complementarity problem; at most four subsets).
         """
-        gaps = {GROUND: self.foot_height(q), STOP: float(q[1])}
-        vel = {GROUND: self.foot_velocity(qd), STOP: float(qd[1])}
-        cand = [c for c in (STOP, GROUND) if gaps[c] <= tol and vel[c] <= tol]
+        gaps = self.gaps(q)
+        vel = {GROUND: self.foot_velocity(qd), STOP: float(qd[1]), BOTTOM: -float(qd[1])}
+        cand = [c for c in (STOP, BOTTOM, GROUND) if gaps[c] <= tol and vel[c] <= tol]
         subsets = [()]
         for c in cand:
             subsets += [(*s, c) for s in subsets]
+        subsets = [s for s in subsets if not (STOP in s and BOTTOM in s)]
         for subset in sorted(subsets, key=len, reverse=True):
             d = domain_of(subset)
             forces = self.contact_forces(q, qd, u, d)
             if any(forces[c] < -tol for c in subset):
                 continue
             acc = self.acceleration(q, qd, u, d)
-            gap_acc = {GROUND: acc[0] + acc[2], STOP: acc[1]}
+            gap_acc = {GROUND: acc[0] + acc[2], STOP: acc[1], BOTTOM: -acc[1]}
             if any(gap_acc[c] < -tol for c in cand if c not in subset):
                 continue
             return d

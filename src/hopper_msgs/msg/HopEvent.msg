@@ -4,6 +4,8 @@ uint8 LIFTOFF=2     # ground force reaches zero (stance -> flight)
 uint8 UNLOCK=3      # mover leaves its hardstop (hardstop force would turn tensile)
 uint8 LOCK=4        # mover returns to its hardstop (plastic impact)
 uint8 APEX=5        # top of flight: total vertical momentum crosses zero going down
+uint8 BOTTOM_STRIKE=6   # mover reaches the lower end of its travel (plastic impact)
+uint8 BOTTOM_RELEASE=7  # mover leaves the lower end of its travel
 
 std_msgs/Header header   # stamp: time of the event
 uint8 event              # one of the constants above

@@ -29,7 +29,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from hopper_description.model import GROUND, STOP, Domain, HopperModel, contacts_of, domain_of
+from hopper_description.model import (
+    BOTTOM,
+    GROUND,
+    STOP,
+    Domain,
+    HopperModel,
+    contacts_of,
+    domain_of,
+)
 
 NX = 9  # augmented state size
 IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
@@ -37,8 +45,10 @@ CHUNK = 64  # grid steps propagated at once
 TAYLOR_TERMS = 20
 MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
 
-EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP}
-EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP}
+EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
+EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP, "bottom_release": BOTTOM}
+IMPACT_OF = {c: k for k, c in EVENT_IMPACT.items()}
+RELEASE_OF = {c: k for k, c in EVENT_RELEASE.items()}
 
 
 @dataclass
@@ -46,7 +56,7 @@ class Event:
     """A discrete event: time [s], kind, domains, states before/after (q, q')."""
 
     t: float
-    kind: str  # touchdown | liftoff | unlock | lock | apex | stroke_limit
+    kind: str  # touchdown | liftoff | unlock | lock | bottom_strike | bottom_release | apex
     domain_before: Domain
     domain_after: Domain
     x_minus: np.ndarray
@@ -101,12 +111,13 @@ class Playback:
     """Open-loop playback of a force profile against time since touchdown (time reset).
 
     ``forces[i]`` is the force at ``tau = i * step`` after the latest touchdown, linear in
-    between, 0 after the last knot and before the first touchdown. With ``kp``/``kd`` > 0 a
-    continuous PD loop on y toward ``y_ref``/``yd_ref`` (same knots) runs while the profile
-    plays: ``u = u_ff + kp (y_ref - y) + kd (yd_ref - y')``.
+    between, ``after`` (default 0) after the last knot and before the first touchdown. With
+    ``kp``/``kd`` > 0 a continuous PD loop on y toward ``y_ref``/``yd_ref`` (same knots) runs
+    while the profile plays: ``u = u_ff + kp (y_ref - y) + kd (yd_ref - y')``.
     """
 
-    def __init__(self, forces, step: float, y_ref=None, yd_ref=None, kp=0.0, kd=0.0):
+    def __init__(self, forces, step: float, y_ref=None, yd_ref=None, kp=0.0, kd=0.0, after=0.0):
+        self.after = float(after)  # force outside the profile (e.g. a hold on the hardstop)
         self.forces = np.asarray(forces, dtype=float)
         self.step = float(step)
         n = len(self.forces)
@@ -131,7 +142,7 @@ class Playback:
     def values(self, t_td, idx: np.ndarray):
         n = len(self._ff)
         active = (idx >= 0) & (idx < n - 1) & (t_td is not None)
-        u = np.zeros(len(idx))
+        u = np.full(len(idx), self.after)
         s = np.zeros(len(idx))
         i = idx[active]
         u[active] = self._ff[i]
@@ -146,49 +157,43 @@ class _Flow:
     """Augmented linear flow of one domain (and PD gains) with its guards and caches."""
 
     def __init__(self, model: HopperModel, domain: Domain, kp: float, kd: float):
-        A, b_u, b_0, (L_x, L_u, L_0) = model.affine_flow(domain, kp, kd)
-        Ab = np.zeros((NX, NX))
-        Ab[:6, :6], Ab[:6, IU], Ab[:6, I1] = A, b_u, b_0
-        Ab[IU, IS] = 1.0
+        Ab, Lb = model.augmented_flow(domain, kp, kd)
+        A = Ab[:6, :6]
         self.A_bar = Ab
         self.domain = domain
         self.kp, self.kd = kp, kd
         p = model.params
         rows, kinds = [], []
         active = contacts_of(domain)
-        for c, kind in ((GROUND, "touchdown"), (STOP, "lock")):
-            if c not in active:
-                r = np.zeros(NX)
-                if c == GROUND:
-                    r[[0, 2]], r[I1] = 1.0, -p.l_leg
-                else:
-                    r[1] = 1.0
-                rows.append(r)
-                kinds.append(kind)
-        for i, c in enumerate(active):
-            r = np.zeros(NX)
-            r[:6], r[IU], r[I1] = L_x[i], L_u[i], L_0[i]
-            # PD acts on the motor force, which enters lambda through L_u as well.
-            r[1] -= L_u[i] * kp
-            r[4] -= L_u[i] * kd
+        for c in (GROUND, STOP, BOTTOM):
+            if c in active or (c == STOP and BOTTOM in active) or (c == BOTTOM and STOP in active):
+                continue
+            r = np.zeros(NX)  # the gap, linear in X
+            if c == GROUND:
+                r[[0, 2]], r[I1] = 1.0, -p.l_leg
+            elif c == STOP:
+                r[1] = 1.0
+            else:
+                r[1], r[I1] = -1.0, p.y_stroke
             rows.append(r)
-            kinds.append("liftoff" if c == GROUND else "unlock")
+            kinds.append(IMPACT_OF[c])
+        for i, c in enumerate(active):
+            rows.append(Lb[i])
+            kinds.append(RELEASE_OF[c])
         if not domain.stance:
             r = np.zeros(NX)
             r[3:6] = model.M[0]
             rows.append(r)
             kinds.append("apex")
-        r = np.zeros(NX)
-        r[1], r[I1] = -1.0, p.y_stroke
-        rows.append(r)
-        kinds.append("stroke_limit")
         self.R = np.array(rows)
         self.Rd = self.R @ Ab
+        self.Rdd = self.Rd @ Ab
         self.kinds = kinds
         self.kinds_arr = np.array(kinds)
         # Zero tolerance per guard: 1e-9 N for forces, 1e-12 m (or kg m/s) for the others.
-        self.tol = np.array([1e-9 if k in ("liftoff", "unlock") else 1e-12 for k in kinds])
+        self.tol = np.array([1e-9 if k in EVENT_RELEASE else 1e-12 for k in kinds])
         self.release = [i for i, k in enumerate(kinds) if k in EVENT_RELEASE]
+        self.impact = [i for i, k in enumerate(kinds) if k in EVENT_IMPACT]
         self.is_release = np.array([k in EVENT_RELEASE for k in kinds])
         self.rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-9)
         T = np.empty((TAYLOR_TERMS, NX, NX))
@@ -287,7 +292,15 @@ class HybridSimulator:
         self.reset(x0, domain, t0)
 
     def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
-        x0 = np.asarray(x0, dtype=float)
+        x0 = np.array(x0, dtype=float)
+        # Snap contacts closed to within 1 nm exactly shut (states from an optimizer or a file).
+        gaps = self.model.gaps(x0[:3])
+        if abs(gaps[GROUND]) <= 1e-9:
+            x0[2] = self.model.params.l_leg - x0[0]
+        if abs(gaps[STOP]) <= 1e-9:
+            x0[1] = 0.0
+        elif abs(gaps[BOTTOM]) <= 1e-9:
+            x0[1] = self.model.params.y_stroke
         self.t = float(t0)
         self.X = np.zeros(NX)
         self.X[:6], self.X[I1] = x0, 1.0
@@ -395,6 +408,34 @@ class HybridSimulator:
         if len(g_rel) and g_rel.min() < -1e-9:
             self._fire(flow, flow.release[int(np.argmin(g_rel))], X0, kp, kd, record, max_apex)
             return
+        # ... or press a contact that touches at rest (gap and gap velocity zero): close it.
+        if len(flow.impact):
+            g = flow.R[flow.impact] @ X0
+            gd = flow.Rd[flow.impact] @ X0
+            gdd = flow.Rdd[flow.impact] @ X0
+            closing = (np.abs(g) <= 1e-9) & (np.abs(gd) <= 1e-9) & (gdd < -1e-9)
+            if closing.any():
+                u_now = X0[IU] - kp * X0[1] - kd * X0[4]
+                new = self.model.consistent_domain(X0[:3], X0[3:6], u_now, tol=1e-12)
+                if new != self.domain:
+                    kind = flow.kinds[flow.impact[int(np.flatnonzero(closing)[0])]]
+                    self.events.append(
+                        Event(
+                            self.t,
+                            kind,
+                            self.domain,
+                            new,
+                            X0[:6].copy(),
+                            X0[:6].copy(),
+                            0.0,
+                            self.hops,
+                        )
+                    )
+                    if record:
+                        self._record(X0, new, self.t, kp, kd)
+                    self.domain = new
+                    self._just_fired = kind
+                    return
         if chunk:
             P, Ku, Ks = flow.chunk_tables(h)
             K = min(K, CHUNK)
@@ -490,8 +531,10 @@ class HybridSimulator:
             c = EVENT_IMPACT[kind]
             if c == GROUND:
                 X[2] = m.params.l_leg - X[0]  # exactly on the ground
-            else:
+            elif c == STOP:
                 X[1] = 0.0  # exactly on the stop
+            else:
+                X[1] = m.params.y_stroke  # exactly at the lower end
             closing = (*contacts_of(before), c)
             q, qd = X[:3], X[3:6]
             after, qd_plus = m.impact_domain(q, qd, closing, u_now)
@@ -504,7 +547,7 @@ class HybridSimulator:
         elif kind in EVENT_RELEASE:
             c = EVENT_RELEASE[kind]
             after = domain_of(set(contacts_of(before)) - {c})
-        else:  # apex, stroke_limit: recorded, no change of domain
+        else:  # apex: recorded, no change of domain
             after = before
             if kind == "apex":
                 self.n_apex += 1

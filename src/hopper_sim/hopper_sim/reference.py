@@ -11,21 +11,31 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from hopper_description.model import GROUND, STOP, Domain, HopperModel, contacts_of, domain_of
+from hopper_description.model import (
+    BOTTOM,
+    GROUND,
+    STOP,
+    Domain,
+    HopperModel,
+    contacts_of,
+    domain_of,
+)
+
+IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
+RELEASE = {GROUND: "liftoff", STOP: "unlock", BOTTOM: "bottom_release"}
 
 
 def _events(model: HopperModel, domain: Domain, u: float, x):
     evs, kinds = [], []
     active = contacts_of(domain)
-    if GROUND not in active:
-        evs.append(lambda t, x: model.foot_height(x[:3]))
-        kinds.append("touchdown")
-    if STOP not in active:
-        evs.append(lambda t, x: x[1])
-        kinds.append("lock")
+    for c, kind in ((GROUND, "touchdown"), (STOP, "lock"), (BOTTOM, "bottom_strike")):
+        if c in active or {c, *active} >= {STOP, BOTTOM}:
+            continue
+        evs.append(lambda t, x, c=c: model.gaps(x[:3])[c])
+        kinds.append(kind)
     for c in active:
         evs.append(lambda t, x, c=c: model.contact_forces(x[:3], x[3:], u, domain)[c])
-        kinds.append("liftoff" if c == GROUND else "unlock")
+        kinds.append(RELEASE[c])
     if not domain.stance and model.momentum(x[3:]) > 1e-12:  # apex only while ascending
         evs.append(lambda t, x: model.momentum(x[3:]))
         kinds.append("apex")
@@ -63,7 +73,7 @@ def reference_simulate(model, x0, forces, period, t_end, rtol=1e-12, atol=1e-13)
             if tensile:
                 before = domain
                 domain = domain_of(set(contacts_of(domain)) - {tensile[0]})
-                events.append((t, "liftoff" if tensile[0] == GROUND else "unlock", before, domain))
+                events.append((t, RELEASE[tensile[0]], before, domain))
                 continue
 
             def rhs(_t, s, domain=domain, u=u):
@@ -87,19 +97,21 @@ def reference_simulate(model, x0, forces, period, t_end, rtol=1e-12, atol=1e-13)
             t = float(sol.t_events[i][0])
             x = sol.y_events[i][0].copy()
             before = domain
-            if kind in ("touchdown", "lock"):
-                c = GROUND if kind == "touchdown" else STOP
+            if kind in IMPACT:
+                c = IMPACT[kind]
                 domain, qd = model.impact_domain(x[:3], x[3:], (*contacts_of(before), c), u)
                 x[3:] = qd
                 if c == GROUND:
                     x[2] = model.params.l_leg - x[0]
-                else:
+                elif c == STOP:
                     x[1] = 0.0
-            elif kind in ("liftoff", "unlock"):
-                c = GROUND if kind == "liftoff" else STOP
+                else:
+                    x[1] = model.params.y_stroke
+            elif kind != "apex":
+                c = {v: k for k, v in RELEASE.items()}[kind]
                 domain = domain_of(set(contacts_of(before)) - {c})
             skip_kind = kind
-            skip_release = {"touchdown": GROUND, "lock": STOP}.get(kind)
+            skip_release = IMPACT.get(kind)
             events.append((t, kind, before, domain))
             ts.append(t)
             xs.append(x.copy())

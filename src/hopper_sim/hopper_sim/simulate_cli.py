@@ -23,7 +23,7 @@ from hopper_description.model import Domain, HopperModel
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_sim.hybrid import Playback, Trajectory, ZeroOrderHold, apex_state, simulate
 
-DOMAIN_COLORS = {1: "#dbe9f6", 2: "#f6e6db", 3: "#dcf1d8", 4: "#efdcf1"}
+DOMAIN_COLORS = {1: "#dbe9f6", 2: "#f6e6db", 3: "#dcf1d8", 4: "#efdcf1", 5: "#f3f3c8", 6: "#f6d2d2"}
 
 
 def write_outputs(out: Path, model: HopperModel, tr: Trajectory) -> None:
@@ -96,7 +96,7 @@ def plot(path: Path, model: HopperModel, tr: Trajectory, title: str) -> None:
         plt.Rectangle((0, 0), 1, 1, color=DOMAIN_COLORS[d.value], label=f"D{d.value} {d.label}")
         for d in Domain
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8)
+    fig.legend(handles=handles, loc="lower center", ncol=6, fontsize=7)
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(path, dpi=110)

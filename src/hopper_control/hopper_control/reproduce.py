@@ -1,0 +1,338 @@
+"""``reproduce``: the paper's simulation results from one command.
+
+Solves the optimal hop of both models at foot clearances 0.1-0.5 m, checks each against the
+simulator, computes peak force and mechanical/electrical efficiency (Table I), compares the
+candidate hybrid cycles at 0.3 m, computes the apex return-map eigenvalues at 0.3 m (single open
+loop, single with PD on y, double open loop), and writes ``report.md``, ``results.json``, PNG
+figures (the paper's Fig. 4a-d) and the trajectory files into ``--out``.
+
+    reproduce --out results/
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from hopper_description.model import HopperModel
+from hopper_description.parameters import default_params, load_params
+
+from . import analysis
+from .optimizer import CYCLES, PAPER_CYCLE, OptimizationError, guess_from, solve_best, solve_hop
+from .trajectory_file import save_trajectory
+
+CLEARANCES = (0.1, 0.2, 0.3, 0.4, 0.5)
+PAPER_TABLE = {  # H_f: (F_max, eta_mech, eta_elec) single, then double (paper Table I)
+    "single": {
+        0.1: (95.2, 0.25, 0.17),
+        0.2: (183.4, 0.26, 0.16),
+        0.3: (250.1, 0.29, 0.16),
+        0.4: (303.0, 0.30, 0.15),
+        0.5: (348.1, 0.30, 0.15),
+    },
+    "double": {
+        0.1: (50.9, 0.78, 0.58),
+        0.2: (98.3, 0.77, 0.55),
+        0.3: (132.6, 0.76, 0.54),
+        0.4: (165.2, 0.76, 0.52),
+        0.5: (196.4, 0.76, 0.51),
+    },
+}
+PAPER_EIG = {"single_open": 1.711, "single_pd": 0.332, "double_open": 0.803}
+PD_GAINS = {"kp": 1000.0, "kd": 60.0}  # N/m, N s/m: PD on y for the single-spring robot
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def solve_series(model: HopperModel, clearances=CLEARANCES):
+    """Solve every clearance, each from the deterministic guess and from its neighbour's
+    solution (continuation), keeping the cheapest."""
+    hops, prev = {}, None
+    for h in clearances:
+        guesses = (guess_from(prev),) if prev is not None else ()
+        hop = solve_best(model, h, guesses=guesses)
+        hops[h] = prev = hop
+        log(f"  solved {hop.summary()}")
+    return hops
+
+
+def run(out: Path, models: dict[str, HopperModel], clearances=CLEARANCES, cycles=True):
+    t_all = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "trajectories").mkdir(exist_ok=True)
+    results: dict = {"clearances": list(clearances), "models": {}, "paper": {}}
+    hops: dict[str, dict[float, object]] = {}
+    t_solve = time.perf_counter()
+    for name, model in models.items():
+        log(f"[1/4] optimizing the {name}-spring robot ({PAPER_CYCLE[name]})")
+        hops[name] = solve_series(model, clearances)
+    solve_wall = time.perf_counter() - t_solve
+    log("[2/4] validating against the simulator and computing efficiency")
+    for name, model in models.items():
+        rows = {}
+        for h, hop in hops[name].items():
+            v = analysis.validate(model, hop)
+            e = analysis.efficiency(model, hop)
+            save_trajectory(out / "trajectories" / f"{name}_{h:.2f}.npz", hop, model)
+            rows[f"{h:.1f}"] = {
+                **e,
+                "cost_N2s": hop.cost,
+                "durations_s": hop.durations,
+                "hold_force_N": hop.hold_force(model),
+                "solver": hop.solver,
+                "validation": {k: v[k] for k in v if k != "events"},
+                "simulated_events": v["events"],
+            }
+            log(
+                f"  {name} {h:.1f} m: F_max {e['F_max_N']:6.1f} N, eta_mech "
+                f"{100 * e['eta_mech']:4.1f} %, eta_elec {100 * e['eta_elec']:4.1f} %, "
+                f"playback apex error {1e3 * v['apex_position_error_m']:.3f} mm"
+            )
+        results["models"][name] = {"parameter_hash": model.params.hash, "table": rows}
+    results["paper"]["table"] = {
+        m: {f"{h:.1f}": v for h, v in t.items()} for m, t in PAPER_TABLE.items()
+    }
+    if cycles:
+        log("[3/4] comparing hybrid cycles at 0.3 m")
+        results["cycles"] = {}
+        for cyc, (mname, _phases, desc) in CYCLES.items():
+            if mname not in models:
+                continue
+            try:
+                hop = solve_hop(models[mname], 0.3, cyc)
+                results["cycles"][cyc] = {
+                    "model": mname,
+                    "description": desc,
+                    "cost_N2s": hop.cost,
+                    "F_max_N": hop.f_max,
+                    "converged": True,
+                }
+            except OptimizationError as err:
+                results["cycles"][cyc] = {
+                    "model": mname,
+                    "description": desc,
+                    "converged": False,
+                    "report": err.report,
+                }
+            log(f"  {cyc}: {results['cycles'][cyc].get('cost_N2s', 'failed')}")
+        for mname in models:
+            ok = {
+                c: r for c, r in results["cycles"].items() if r["model"] == mname and r["converged"]
+            }
+            results.setdefault("cheapest_cycle", {})[mname] = min(
+                ok, key=lambda c: ok[c]["cost_N2s"]
+            )
+    log("[4/4] apex return maps at 0.3 m")
+    eig = {}
+    cases = []
+    if "single" in models:
+        cases += [("single_open", "single", {}), ("single_pd", "single", PD_GAINS)]
+    if "double" in models:
+        cases += [("double_open", "double", {})]
+    for case, mname, gains in cases:
+        if 0.3 not in hops[mname]:
+            continue
+        rm = analysis.return_map(models[mname], hops[mname][0.3], **gains)
+        eig[case] = {
+            "section": list(rm.names),
+            "eigenvalues_real": rm.eigenvalues.real.tolist(),
+            "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
+            "max_modulus": rm.max_modulus,
+            "fixed_point_residual": rm.fixed_point_residual,
+            "paper_max_modulus": PAPER_EIG[case],
+            "gains": gains,
+        }
+        log(f"  {case}: max |lambda| = {rm.max_modulus:.3f} (paper {PAPER_EIG[case]})")
+    results["eigenvalues"] = eig
+    results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
+    figures(out, models, hops)
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+    (out / "report.md").write_text(report_md(results))
+    log(
+        f"wrote {out}/report.md, results.json, fig4a-d PNGs, trajectories/ "
+        f"({results['timing']['total_s']:.1f} s)"
+    )
+    return results
+
+
+def figures(out: Path, models, hops):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if "double" in hops and 0.3 in hops["double"]:
+        m, hop = models["double"], hops["double"][0.3]
+        t, x, u, _d = hop.dense(m)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(t, x[:, 0], label="$z_b$")
+        ax.axhline(m.params.l_leg, ls="--", color="gray", label="ground contact threshold")
+        ax.set(
+            xlabel="time from apex [s]",
+            ylabel="body height [m]",
+            title="Fig. 4a: optimal body height, double spring, 0.3 m",
+        )
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "fig4a_body_height.png", dpi=110)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(t, 1e3 * x[:, 1], label="$y$ (parallel)")
+        ax.plot(t, 1e3 * x[:, 2], label=r"$\delta$ (series)")
+        ax.set(
+            xlabel="time from apex [s]",
+            ylabel="deflection [mm]",
+            title="Fig. 4c: spring deflections, double spring, 0.3 m",
+        )
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "fig4c_deflections.png", dpi=110)
+        plt.close(fig)
+    if "double" in hops:
+        m = models["double"]
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for h, hop in hops["double"].items():
+            k = hop.touchdown_phase
+            p = hop.phases[k]
+            ax.plot(1e3 * p.t, p.u, label=f"{h:.1f} m")
+        ax.set(
+            xlabel="time in D3 [ms]",
+            ylabel="force [N]",
+            title="Fig. 4b: optimal force in D3 for five clearances (double)",
+        )
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "fig4b_forces_all_clearances.png", dpi=110)
+        plt.close(fig)
+    if all(n in hops and 0.3 in hops[n] for n in ("double", "single")):
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for n in ("single", "double"):
+            tau, u, *_ = hops[n][0.3].playback_profile(models[n])
+            sel = tau < 0.12
+            ax.plot(1e3 * tau[sel], u[sel], label=f"{n} spring")
+        ax.set(
+            xlabel="time since touchdown [ms]",
+            ylabel="force [N]",
+            title="Fig. 4d: optimal force, single vs double, 0.3 m",
+        )
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "fig4d_force_comparison.png", dpi=110)
+        plt.close(fig)
+
+
+def report_md(r: dict) -> str:
+    lines = ["# Reproduction of Ambrose & Ames, Table I and the return-map eigenvalues", ""]
+    lines += ["Numbers computed by `reproduce` (hopper_control); paper values beside them.", ""]
+    lines += ["## Table I: peak force and efficiency", ""]
+    lines += [
+        "| H_f [m] | model | F_max [N] | paper | eta_mech | paper | eta_elec | paper | "
+        "playback apex error [mm] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for h in r["clearances"]:
+        for m in ("single", "double"):
+            if m not in r["models"]:
+                continue
+            row = r["models"][m]["table"][f"{h:.1f}"]
+            pf, pm, pe = r["paper"]["table"][m][f"{h:.1f}"]
+            lines.append(
+                f"| {h:.1f} | {m} | {row['F_max_N']:.1f} | {pf} | {100 * row['eta_mech']:.0f} % |"
+                f" {100 * pm:.0f} % | {100 * row['eta_elec']:.0f} % | {100 * pe:.0f} % | "
+                f"{1e3 * row['validation']['apex_position_error_m']:.3f} |"
+            )
+    if all(m in r["models"] for m in ("single", "double")):
+        lines += [
+            "",
+            "Peak-force reduction double vs single: "
+            + ", ".join(
+                f"{h:.1f} m: {
+                    100
+                    * (
+                        1
+                        - r['models']['double']['table'][f'{h:.1f}']['F_max_N']
+                        / r['models']['single']['table'][f'{h:.1f}']['F_max_N']
+                    ):.0f} %"
+                for h in r["clearances"]
+            )
+            + " (paper: about 40-47 %).",
+        ]
+    if r.get("eigenvalues"):
+        lines += [
+            "",
+            "## Return-map eigenvalues at 0.3 m (apex section)",
+            "",
+            "| case | max abs(lambda) | paper | eigenvalues | section |",
+            "|---|---|---|---|---|",
+        ]
+        for case, e in r["eigenvalues"].items():
+            ev = ", ".join(
+                f"{a:.3f}{b:+.3f}j" if abs(b) > 1e-9 else f"{a:.3f}"
+                for a, b in zip(e["eigenvalues_real"], e["eigenvalues_imag"], strict=True)
+            )
+            lines.append(
+                f"| {case} | {e['max_modulus']:.3f} | {e['paper_max_modulus']} | {ev} | "
+                f"{', '.join(e['section'])} |"
+            )
+        lines += [
+            "",
+            f"PD on y for the single-spring robot: kp = {PD_GAINS['kp']:g} N/m, "
+            f"kd = {PD_GAINS['kd']:g} N s/m, tracking the optimal y(t).",
+        ]
+    if r.get("cycles"):
+        lines += [
+            "",
+            "## Hybrid cycles at 0.3 m",
+            "",
+            "| cycle | model | cost [N^2 s] | F_max [N] | description |",
+            "|---|---|---|---|---|",
+        ]
+        for c, v in r["cycles"].items():
+            cost = f"{v['cost_N2s']:.1f}" if v["converged"] else "did not converge"
+            fm = f"{v['F_max_N']:.1f}" if v["converged"] else "-"
+            lines.append(f"| {c} | {v['model']} | {cost} | {fm} | {v['description']} |")
+        lines += ["", "Cheapest: " + ", ".join(f"{m}: {c}" for m, c in r["cheapest_cycle"].items())]
+    lines += [
+        "",
+        "## Figures",
+        "",
+        "![Fig. 4a](fig4a_body_height.png)",
+        "![Fig. 4b](fig4b_forces_all_clearances.png)",
+        "![Fig. 4c](fig4c_deflections.png)",
+        "![Fig. 4d](fig4d_force_comparison.png)",
+        "",
+        f"Ten solves: {r['timing']['solve_all_s']:.1f} s; whole report "
+        f"{r['timing']['total_s']:.1f} s.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="reproduce", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("out/reproduce"))
+    ap.add_argument("--double-params", type=Path, help="YAML file for the double-spring robot")
+    ap.add_argument("--single-params", type=Path, help="YAML file for the single-spring robot")
+    a = ap.parse_args(argv)
+    models = {
+        "single": HopperModel(
+            load_params(a.single_params) if a.single_params else default_params("single")
+        ),
+        "double": HopperModel(
+            load_params(a.double_params) if a.double_params else default_params("double")
+        ),
+    }
+    try:
+        run(a.out, models)
+    except OptimizationError as e:
+        print(f"reproduce: {e}\n{json.dumps(e.report, indent=1)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

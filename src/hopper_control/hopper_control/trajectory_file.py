@@ -1,0 +1,163 @@
+"""The trajectory file the playback controller loads (format documented in
+docs/trajectory_format.md): a NumPy ``.npz`` archive, version 1.
+
+It holds the optimal hop's metadata (model, cycle, parameter hash, clearance, cost, solver
+statistics), the phases as solved, and the playback profile against time since touchdown on a
+uniform grid: force ``u``, reference ``y``/``yd`` for PD tracking, the hold force for locked
+flight, and the time since touchdown at which the apex occurs.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hopper_description.model import Domain, HopperModel
+from hopper_description.parameters import HopperParams
+
+from .optimizer import OptimalHop, PhaseSolution
+
+FORMAT = "hopper_trajectory"
+VERSION = 1
+
+
+class TrajectoryFileError(ValueError):
+    """A trajectory file is unreadable, of another format or version, or for other parameters."""
+
+
+class ParameterMismatchWarning(UserWarning):
+    pass
+
+
+@dataclass
+class TrajectoryFile:
+    model: str
+    cycle: str
+    parameter_hash: str
+    clearance: float
+    cost: float
+    f_max: float
+    solver: dict
+    step: float  # [s] grid of the profile
+    tau: np.ndarray  # [s] time since touchdown
+    u: np.ndarray  # [N]
+    y_ref: np.ndarray  # [m]
+    yd_ref: np.ndarray  # [m/s]
+    tau_apex: float  # [s] time since touchdown of the apex
+    hold_force: float  # [N] pull holding the mover in locked flight (<= 0)
+    apex_state: np.ndarray  # (6,) q, q' at the apex
+    hop: OptimalHop
+
+    @property
+    def duration(self) -> float:
+        return float(self.tau[-1])
+
+    def force_at(self, tau: float) -> float:
+        """Feed-forward force [N] at a time since touchdown (hold after the profile)."""
+        if not 0.0 <= tau <= self.tau[-1]:
+            return self.hold_force if self.hold_force else float(self.u[-1])
+        return float(np.interp(tau, self.tau, self.u))
+
+
+def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step: float = 2.5e-4):
+    from .analysis import playback_for
+
+    pb, tau_apex = playback_for(model, hop, step=step)
+    hold = hop.hold_force(model)
+    ph = hop.phases
+    np.savez_compressed(
+        path,
+        format=FORMAT,
+        version=VERSION,
+        model=hop.model_name,
+        cycle=hop.cycle,
+        parameter_hash=hop.parameter_hash,
+        clearance=hop.clearance,
+        cost=hop.cost,
+        f_max=hop.f_max,
+        solver=json.dumps(hop.solver),
+        step=step,
+        tau=np.arange(len(pb.forces)) * step,
+        u=pb.forces,
+        y_ref=pb.y_ref,
+        yd_ref=pb.yd_ref,
+        tau_apex=tau_apex,
+        hold_force=hold,
+        apex_state=hop.apex_state,
+        phase_domain=np.array([int(p.domain) for p in ph]),
+        phase_actuated=np.array([p.actuated for p in ph]),
+        phase_duration=np.array([p.duration for p in ph]),
+        phase_nodes=np.array([len(p.u) for p in ph]),
+        phase_x=np.concatenate([p.x for p in ph]),
+        phase_u=np.concatenate([p.u for p in ph]),
+    )
+
+
+def load_trajectory(
+    path: str | Path, params: HopperParams | None = None, strict: bool = True
+) -> TrajectoryFile:
+    """Load a trajectory file; with ``params``, check that it was made for them (raise if
+    ``strict``, else warn)."""
+    path = Path(path)
+    try:
+        d = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise TrajectoryFileError(f"{path}: not a readable trajectory file: {e}") from e
+    if "format" not in d or str(d["format"]) != FORMAT:
+        raise TrajectoryFileError(f"{path}: not a {FORMAT} file")
+    if int(d["version"]) != VERSION:
+        raise TrajectoryFileError(f"{path}: version {int(d['version'])}, expected {VERSION}")
+    if params is not None and str(d["parameter_hash"]) != params.hash:
+        msg = (
+            f"{path}: made for parameters {d['parameter_hash']} ({d['model']}), "
+            f"not for {params.hash} ({params.model}, {params.source}); re-run the optimizer"
+        )
+        if strict:
+            raise TrajectoryFileError(msg)
+        warnings.warn(msg, ParameterMismatchWarning, stacklevel=2)
+    phases, i = [], 0
+    for dom, act, dur, n in zip(
+        d["phase_domain"], d["phase_actuated"], d["phase_duration"], d["phase_nodes"], strict=True
+    ):
+        phases.append(
+            PhaseSolution(
+                Domain(int(dom)),
+                bool(act),
+                float(dur),
+                d["phase_x"][i : i + n],
+                d["phase_u"][i : i + n],
+            )
+        )
+        i += n
+    solver = json.loads(str(d["solver"]))
+    hop = OptimalHop(
+        str(d["model"]),
+        str(d["cycle"]),
+        float(d["clearance"]),
+        str(d["parameter_hash"]),
+        phases,
+        float(d["cost"]),
+        solver,
+    )
+    return TrajectoryFile(
+        model=str(d["model"]),
+        cycle=str(d["cycle"]),
+        parameter_hash=str(d["parameter_hash"]),
+        clearance=float(d["clearance"]),
+        cost=float(d["cost"]),
+        f_max=float(d["f_max"]),
+        solver=solver,
+        step=float(d["step"]),
+        tau=d["tau"],
+        u=d["u"],
+        y_ref=d["y_ref"],
+        yd_ref=d["yd_ref"],
+        tau_apex=float(d["tau_apex"]),
+        hold_force=float(d["hold_force"]),
+        apex_state=d["apex_state"],
+        hop=hop,
+    )
