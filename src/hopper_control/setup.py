@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "reproduce = hopper_control.reproduce:main",
+            "playback = hopper_control.playback_cli:main",
         ],
     },
 )

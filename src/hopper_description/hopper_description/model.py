@@ -211,9 +211,7 @@ class HopperModel:
         Ab[:6, :6], Ab[:6, 6], Ab[:6, 8] = A, b_u, b_0
         Ab[6, 7] = 1.0
         Lb = np.zeros((len(L_u), 9))
-        Lb[:, :6], Lb[:, 6], Lb[:, 8] = L_x, L_u, L_0
-        Lb[:, 1] -= L_u * kp
-        Lb[:, 4] -= L_u * kd
+        Lb[:, :6], Lb[:, 6], Lb[:, 8] = L_x, L_u, L_0  # L_x already holds the PD part
         return Ab, Lb
 
     # ----------------------------------------------------------------------------------------

@@ -109,3 +109,20 @@ def test_zero_force_touchdown_from_locked_flight_enters_d3(model):
     assert model.foot_velocity(qd_plus) == pytest.approx(0.0, abs=1e-14)
     forces = model.contact_forces(q, qd_plus, 0.0, Domain.STANCE_LOCKED)
     assert forces[STOP] < 0  # holding the mover would need a pull: it leaves the stop
+
+
+def test_augmented_flow_with_pd_matches_the_model(model):
+    """The PD loop folded into the flow gives the accelerations and contact forces of the
+    model driven by the total motor force u - kp y - kd y'."""
+    rng = np.random.default_rng(4)
+    kp, kd = 1000.0, 60.0
+    for domain in Domain:
+        Ab, Lb = model.augmented_flow(domain, kp, kd)
+        q, qd = rng.normal(size=3) * 0.02, rng.normal(size=3)
+        u_ff = 40.0
+        X = np.concatenate([q, qd, [u_ff, 0.0, 1.0]])
+        u_tot = u_ff - kp * q[1] - kd * qd[1]
+        np.testing.assert_allclose(
+            (Ab @ X)[3:6], model.acceleration(q, qd, u_tot, domain), atol=1e-8
+        )
+        np.testing.assert_allclose(Lb @ X, model.constraint_forces(q, qd, u_tot, domain), atol=1e-8)

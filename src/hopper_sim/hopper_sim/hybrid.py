@@ -431,6 +431,7 @@ class HybridSimulator:
                             self.hops,
                         )
                     )
+                    self._check_progress()
                     if record:
                         self._record(X0, new, self.t, kp, kd)
                     self.domain = new
@@ -516,6 +517,13 @@ class HybridSimulator:
         self.t += best_tau
         self._fire(flow, best_g, Xev, kp, kd, record, max_apex)
 
+    def _check_progress(self):
+        """Fail loudly instead of looping if events pile up without time advancing."""
+        ev = self.events
+        if len(ev) >= 50 and ev[-50].t == self.t:
+            kinds = sorted({e.kind for e in ev[-50:]})
+            raise RuntimeError(f"50 events at t = {self.t:.9f} s without progress: {kinds}")
+
     def _fire(self, flow: _Flow, g_idx: int, Xev: np.ndarray, kp, kd, record, max_apex):
         """Apply the event of guard g_idx at state Xev (time self.t)."""
         kind = flow.kinds[g_idx]
@@ -557,6 +565,7 @@ class HybridSimulator:
         self.events.append(
             Event(self.t, kind, before, after, x_minus, X[:6].copy(), loss, self.hops)
         )
+        self._check_progress()
         if record and (after != before or kind in EVENT_IMPACT):
             self._record(X, after, self.t, kp, kd)
 

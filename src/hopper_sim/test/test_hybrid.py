@@ -164,3 +164,13 @@ def test_pd_on_y_in_the_flow_tracks_its_reference(model):
     td = tr.events_of("touchdown")[0].t
     i = np.flatnonzero((tr.t > td + 0.04) & (tr.t < td + 0.06))
     assert np.abs(tr.x[i, 1] - 0.02).max() < 0.005
+
+
+def test_unheld_mover_stays_inside_its_travel():
+    """Single-spring robot with zero force: nothing holds the mover, it strikes the lower end."""
+    m = HopperModel(default_params("single"))
+    tr = simulate(m, apex_state(m, 0.3), ZeroOrderHold([], 1e-3), 2.0)
+    assert tr.events_of("bottom_strike")
+    assert tr.x[:, 1].max() <= m.params.y_stroke + 1e-12
+    assert tr.x[:, 1].min() >= -1e-12
+    assert {5, 6} & set(np.unique(tr.domain).tolist())

@@ -1,0 +1,56 @@
+"""Trajectory files: round trip, versioning and the parameter check."""
+
+import numpy as np
+import pytest
+
+from hopper_control.optimizer import solve_hop
+from hopper_control.trajectory_file import (
+    ParameterMismatchWarning,
+    TrajectoryFileError,
+    load_trajectory,
+    save_trajectory,
+)
+from hopper_description.model import HopperModel
+from hopper_description.parameters import default_params
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    model = HopperModel(default_params("double"))
+    hop = solve_hop(model, 0.3)
+    path = tmp_path_factory.mktemp("traj") / "double_0.30.npz"
+    save_trajectory(path, hop, model)
+    return path, hop, model
+
+
+def test_round_trip(saved):
+    path, hop, model = saved
+    tf = load_trajectory(path, model.params)
+    assert tf.model == "double" and tf.cycle == "double_paper" and tf.clearance == 0.3
+    assert tf.parameter_hash == model.params.hash
+    assert tf.cost == pytest.approx(hop.cost) and tf.f_max == pytest.approx(hop.f_max)
+    np.testing.assert_allclose(tf.apex_state, hop.apex_state)
+    assert tf.hold_force < 0  # the pull that keeps the mover locked in flight
+    assert tf.force_at(0.0) >= 0  # D1 -> D3: non-negative force at touchdown
+    assert tf.force_at(10.0) == tf.hold_force
+    assert tf.solver["success"]
+    assert tf.hop.durations == pytest.approx(hop.durations)
+
+
+def test_other_parameters_fail_or_warn(saved):
+    path, _hop, model = saved
+    other = model.params.replace(k_s=7000.0)
+    with pytest.raises(TrajectoryFileError, match="made for parameters"):
+        load_trajectory(path, other)
+    with pytest.warns(ParameterMismatchWarning):
+        load_trajectory(path, other, strict=False)
+
+
+def test_bad_files(tmp_path):
+    bad = tmp_path / "x.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(TrajectoryFileError, match="not a readable"):
+        load_trajectory(bad)
+    np.savez(tmp_path / "y.npz", a=1)
+    with pytest.raises(TrajectoryFileError, match="not a hopper_trajectory"):
+        load_trajectory(tmp_path / "y.npz")
