@@ -21,6 +21,9 @@ setup(
     description=("Bringup script starting a whole hopper graph, and rosbag recording."),
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "bringup = hopper_bringup.bringup:main",
+            "composed = hopper_bringup.composed:main",
+        ],
     },
 )

@@ -25,6 +25,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "estimator_node = hopper_control.estimator_node:main",
+            "controller_node = hopper_control.controller_node:main",
+            "monitor_node = hopper_control.monitor_node:main",
             "reproduce = hopper_control.reproduce:main",
             "playback = hopper_control.playback_cli:main",
         ],

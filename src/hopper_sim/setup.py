@@ -25,6 +25,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "sim_node = hopper_sim.sim_node:main",
             "simulate = hopper_sim.simulate_cli:main",
         ],
     },

@@ -49,7 +49,7 @@ class PhaseSpec:
 # of its travel.
 D4_MIN = 1e-5
 GROUND_MARGIN = 2.0  # N
-Y_MARGIN = 1e-3  # m
+Y_MARGIN = 5e-3  # m
 
 
 def _flight(domain, actuated, n=16):

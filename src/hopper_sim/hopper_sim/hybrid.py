@@ -203,6 +203,15 @@ class _Flow:
         self.T = T
         self.RT = np.einsum("gi,mij->gmj", self.R, T)  # guard Taylor rows
         self._chunks: dict[float, tuple] = {}
+        self._steps: dict[float, np.ndarray] = {}
+
+    def step_matrix(self, h: float) -> np.ndarray:
+        """expm(A_bar h), cached per step length."""
+        key = round(h, 15)
+        E = self._steps.get(key)
+        if E is None:
+            E = self._steps[key] = scipy.linalg.expm(self.A_bar * h)
+        return E
 
     def max_step(self) -> float:
         return MAX_RHO_H / self.rho
@@ -315,6 +324,7 @@ class HybridSimulator:
         self._rec: list[tuple] = []
         self.events: list[Event] = []
         self._just_fired: str | None = None
+        self._last_u = math.nan
         self._record(self.X, self.domain, self.t)
 
     def flow(self, domain: Domain, kp: float = 0.0, kd: float = 0.0) -> _Flow:
@@ -352,12 +362,38 @@ class HybridSimulator:
     def advance(self, u: float, period: float, record: bool = True) -> list[Event]:
         """Advance ``period`` seconds with constant motor force ``u`` (zero-order hold)."""
         n_ev = len(self.events)
+        if self._fast_period(u, period, record):
+            return []
         t_end = self.t + period
         while t_end - self.t > 1e-12:
             length = t_end - self.t
             full = abs(length - period) < 1e-12  # cached exponential of the full period
             self._segment(length, np.array([u]), np.zeros(1), 0.0, 0.0, record, chunk=full)
         return self.events[n_ev:]
+
+    def _fast_period(self, u: float, h: float, record: bool) -> bool:
+        """One full period with nothing near a guard: a single cached exponential (the common
+        case of the simulator node). Returns False to fall back to the event-locating path."""
+        if u != self._last_u or self._just_fired is not None:
+            self._last_u = u
+            return False  # a new input may release or press a contact at once
+        flow = self.flow(self.domain)
+        E = flow.step_matrix(h)
+        X0 = self.X
+        X0[IU], X0[IS] = u, 0.0
+        Xe = E @ X0
+        Gs, Ge = flow.R @ X0, flow.R @ Xe
+        if not (np.all(Gs > flow.tol) and np.all(Ge > 0)):
+            return False
+        Ds, De = flow.Rd @ X0, flow.Rd @ Xe
+        cand = (Ds < 0) & (De > 0)
+        if cand.any() and _hermite_dip(Gs[cand], Ge[cand], Ds[cand], De[cand], h).any():
+            return False
+        self.X = Xe
+        self.t += h
+        if record:
+            self._record(Xe, self.domain, self.t)
+        return True
 
     def run(self, inputs, t_end: float, max_apex: int | None = None, record: bool = True):
         """Simulate until ``t_end`` [s] or the ``max_apex``-th apex; returns the trajectory."""

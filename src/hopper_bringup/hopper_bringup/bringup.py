@@ -1,0 +1,364 @@
+"""``bringup``: start a whole hopper graph, wait for the hops, shut down, summarize.
+
+    bringup --model double --clearance 0.3 --hops 20 --mode lockstep [--pd] [--composed]
+            [--json PATH] [--switch HOP:CLEARANCE] [--sensor-set no_spring]
+
+Each node (simulator, phase estimator, controller, Poincare monitor) runs as its own process
+with its parameters (or all in one process with one executor with ``--composed``). The
+trajectory for the model and clearance is optimized first if missing. The bringup's own node
+watches hop_events, poincare, hop_state and ground_truth: it prints a per-hop summary (true
+apex clearance from ground truth, estimated apex), the estimator's accuracy against ground
+truth and the monitor's last report, writes both as JSON with ``--json``, and exits non-zero if
+any node failed or the hops did not complete in time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import Parameter as ParamMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from hopper_control.controller_node import ensure_trajectory
+from hopper_description.model import HopperModel
+from hopper_description.parameters import default_params, load_params
+from hopper_msgs.msg import HopEvent, HopState, PoincareReport
+from hopper_sim.node_util import qos_best_effort, qos_reliable, stamp_to_float
+
+NODES = {  # process name: (package, executable)
+    "sim": ("hopper_sim", "sim_node"),
+    "estimator": ("hopper_control", "estimator_node"),
+    "controller": ("hopper_control", "controller_node"),
+    "monitor": ("hopper_control", "monitor_node"),
+}
+
+
+def executable(pkg: str, exe: str) -> list[str]:
+    """The installed executable lib/<pkg>/<exe> (what `ros2 run` would start)."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+        if path.exists():
+            return [str(path)]
+    except Exception:
+        pass
+    module = {"sim_node": "hopper_sim.sim_node"}.get(exe, f"hopper_control.{exe}")
+    return [sys.executable, "-m", module]
+
+
+def ros_args(params: dict) -> list[str]:
+    out = ["--ros-args"]
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def node_params(a) -> dict[str, dict]:
+    sim = {
+        "model": a.model,
+        "mode": a.mode,
+        "initial_clearance": a.initial_clearance,
+        "sensor_set": a.sensor_set,
+        "seed": a.seed,
+        "perturb_every": a.perturb_every,
+    }
+    if a.params:
+        sim["parameter_file"] = str(a.params)
+    ctl = {"trajectory_dir": str(a.trajectory_dir), "clearance": a.clearance}
+    if a.pd:
+        ctl.update(kp=a.kp, kd=a.kd)
+    common = {"use_sim_time": a.mode == "lockstep"}
+    return {
+        "sim": sim,
+        "estimator": dict(common),
+        "controller": {**ctl, **common},
+        "monitor": {"target_clearance": a.clearance, **common},
+    }
+
+
+class Watcher:
+    """The bringup's own node: per-hop summary, estimator accuracy, last Poincare report."""
+
+    def __init__(self, node, clearance, evaluate=True):
+        self.node = node
+        self.target = clearance
+        self.hops: dict[int, dict] = {}
+        self.report = None
+        self.truth: dict[float, tuple[int, int]] = {}  # stamp -> (domain, hop)
+        self.agree = self.total = 0
+        self.true_touchdowns: list[float] = []
+        self.est_touchdowns: list[float] = []
+        self._prev_true_domain = None
+        self._true_apex: dict[int, float] = {}
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        node.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable(200))
+        node.create_subscription(PoincareReport, "poincare", self.on_report, latched)
+        if evaluate:  # compare the estimator with ground truth (costs two 1 kHz streams)
+            node.create_subscription(HopState, "ground_truth", self.on_truth, qos_best_effort(100))
+            node.create_subscription(HopState, "hop_state", self.on_est, qos_best_effort(100))
+        self.apexes = 0
+
+    def on_truth(self, m: HopState):
+        t = stamp_to_float(m.header.stamp)
+        self.truth[round(t, 6)] = (m.domain, m.hop_index)
+        if len(self.truth) > 5000:
+            for k in list(self.truth)[:1000]:
+                del self.truth[k]
+        stance = m.domain in (3, 4, 6)
+        if (
+            self._prev_true_domain is not None
+            and stance
+            and self._prev_true_domain not in (3, 4, 6)
+        ):
+            self.true_touchdowns.append(t)
+        self._prev_true_domain = m.domain
+        if not stance:
+            h = m.hop_index
+            self._true_apex[h] = max(self._true_apex.get(h, -1.0), m.foot_height)
+
+    def on_est(self, m: HopState):
+        key = round(stamp_to_float(m.header.stamp), 6)
+        if key in self.truth:
+            self.total += 1
+            self.agree += int(self.truth[key][0] == m.domain)
+
+    def on_event(self, m: HopEvent):
+        t = stamp_to_float(m.header.stamp)
+        if m.event == HopEvent.TOUCHDOWN:
+            self.est_touchdowns.append(t)
+        if m.event == HopEvent.APEX:
+            self.apexes += 1
+            h = m.hop_index
+            self.hops[h] = {
+                "hop": h,
+                "t_s": t,
+                "apex_clearance_est_m": m.state.foot_height,
+                "apex_height_est_m": m.state.q[0],
+                "energy_J": m.state.energy,
+            }
+
+    def on_report(self, m: PoincareReport):
+        self.report = {
+            "hop_index": m.hop_index,
+            "max_modulus": m.max_modulus,
+            "eigenvalues_real": list(m.eigenvalues_real),
+            "eigenvalues_imag": list(m.eigenvalues_imag),
+            "estimate_valid": m.estimate_valid,
+            "condition_number": m.condition_number,
+            "samples_used": m.samples_used,
+            "fixed_point": list(m.fixed_point),
+            "apex_clearance": m.apex_clearance,
+            "apex_error": m.apex_error,
+            "target_clearance": m.target_clearance,
+            "peak_force": m.peak_force,
+            "energy": m.energy,
+        }
+        if m.hop_index in self.hops:
+            self.hops[m.hop_index]["peak_force_N"] = m.peak_force
+            self.hops[m.hop_index]["mechanical_work_J"] = m.mechanical_work
+
+    def summary(self) -> dict:
+        rows = []
+        for h in sorted(self.hops):
+            r = dict(self.hops[h])
+            true = self._true_apex.get(h)
+            r["apex_clearance_true_m"] = true
+            r["target_m"] = self.target_at(h)
+            rows.append(r)
+        delays = []
+        for te in self.est_touchdowns:
+            before = [tt for tt in self.true_touchdowns if tt <= te + 1e-9]
+            if before:
+                delays.append(te - before[-1])
+        return {
+            "hops": rows,
+            "estimator": {
+                "domain_agreement": self.agree / self.total if self.total else float("nan"),
+                "samples_compared": self.total,
+                "touchdown_delay_s_max": max(delays) if delays else float("nan"),
+                "touchdown_delays_s": delays,
+            },
+            "poincare": self.report,
+        }
+
+    def target_at(self, hop):
+        for h, c in sorted(getattr(self, "switches", {}).items(), reverse=True):
+            if hop > h:
+                return c
+        return self.target
+
+
+def set_param(node, target_node: str, name: str, value: float) -> bool:
+    cli = node.create_client(SetParameters, f"/{target_node}/set_parameters")
+    if not cli.wait_for_service(timeout_sec=5.0):
+        return False
+    req = SetParameters.Request()
+    req.parameters = [
+        ParamMsg(
+            name=name,
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)),
+        )
+    ]
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=30.0)
+    return bool(fut.done() and fut.result() and all(r.successful for r in fut.result().results))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", choices=("double", "single"), default="double")
+    ap.add_argument("--params", type=Path, help="YAML parameter file")
+    ap.add_argument("--clearance", type=float, default=0.3, help="target foot clearance [m]")
+    ap.add_argument("--initial-clearance", type=float, help="initial apex [m] (default: target)")
+    ap.add_argument("--hops", type=int, default=20)
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--backend", choices=("sim",), default="sim")
+    ap.add_argument("--pd", action="store_true", help="PD on y (kp, kd)")
+    ap.add_argument("--kp", type=float, default=1000.0)
+    ap.add_argument("--kd", type=float, default=60.0)
+    ap.add_argument("--sensor-set", default="full", choices=("full", "no_spring", "positions"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
+    ap.add_argument(
+        "--switch",
+        action="append",
+        default=[],
+        metavar="HOP:CLEARANCE",
+        help="set the target clearance at that hop's apex",
+    )
+    ap.add_argument("--composed", action="store_true", help="all nodes in one process")
+    ap.add_argument(
+        "--no-evaluate",
+        action="store_true",
+        help="skip the comparison of the estimator with ground truth (faster)",
+    )
+    ap.add_argument("--trajectory-dir", type=Path, default=Path("out/trajectories"))
+    ap.add_argument("--json", type=Path, help="write the summary as JSON")
+    ap.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
+    a = ap.parse_args(argv)
+    if a.initial_clearance is None:
+        a.initial_clearance = a.clearance
+    switches = {}
+    for s in a.switch:
+        h, c = s.split(":")
+        switches[int(h)] = float(c)
+    params = load_params(a.params) if a.params else default_params(a.model)
+    model = HopperModel(params)
+    for c in {a.clearance, *switches.values()}:
+        ensure_trajectory(a.trajectory_dir, model, c, lambda s: print(f"bringup: {s}"))
+    cfg = node_params(a)
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    procs = {}
+    if a.composed:
+        procs["composed"] = subprocess.Popen(
+            [*executable("hopper_bringup", "composed"), "--config", json.dumps(cfg)], env=env
+        )
+    else:
+        for name, (pkg, exe) in NODES.items():
+            procs[name] = subprocess.Popen([*executable(pkg, exe), *ros_args(cfg[name])], env=env)
+    rclpy.init()
+    node = rclpy.create_node("hopper_bringup")
+    w = Watcher(node, a.clearance, evaluate=not a.no_evaluate)
+    w.switches = switches
+    t0 = time.monotonic()
+    ok = True
+    done_switch = set()
+    try:
+        while w.apexes < a.hops + 1 or max(w.hops, default=0) < a.hops:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            for h, c in switches.items():
+                if h not in done_switch and max(w.hops, default=0) >= h:
+                    done_switch.add(h)
+                    r1 = set_param(node, "hopper_controller", "clearance", c)
+                    r2 = set_param(node, "hopper_monitor", "target_clearance", c)
+                    print(f"bringup: hop {h}: target clearance -> {c} m ({r1 and r2})")
+            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            if dead:
+                print(f"bringup: node(s) exited early: {dead}", file=sys.stderr)
+                ok = False
+                break
+            if time.monotonic() - t0 > a.timeout:
+                print(f"bringup: timeout after {a.timeout} s ({w.apexes} apexes)", file=sys.stderr)
+                ok = False
+                break
+        for _ in range(5):  # let the last Poincare report arrive
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        wall = time.monotonic() - t0
+        codes = {}
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for n, p in procs.items():
+            try:
+                codes[n] = p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[n] = "killed"
+        node.destroy_node()
+        rclpy.try_shutdown()
+    failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}
+    summary = w.summary()
+    summary.update(
+        model=a.model,
+        clearance=a.clearance,
+        mode=a.mode,
+        composed=a.composed,
+        hops_requested=a.hops,
+        wall_s=wall,
+        exit_codes=codes,
+        ok=ok and not failed,
+    )
+    print(f"{'hop':>4} {'apex true [m]':>14} {'apex est [m]':>13} {'target':>7} {'peak F [N]':>11}")
+    for r in summary["hops"]:
+        tr = r.get("apex_clearance_true_m")
+        print(
+            f"{r['hop']:>4} {tr if tr is not None else float('nan'):>14.4f} "
+            f"{r['apex_clearance_est_m']:>13.4f} {r['target_m']:>7.3f} "
+            f"{r.get('peak_force_N', float('nan')):>11.1f}"
+        )
+    e = summary["estimator"]
+    print(
+        f"estimator: {100 * e['domain_agreement']:.2f} % of {e['samples_compared']} samples "
+        f"in the true domain, touchdown delay max {1e3 * e['touchdown_delay_s_max']:.2f} ms"
+    )
+    if summary["poincare"]:
+        p = summary["poincare"]
+        print(
+            f"poincare: hop {p['hop_index']}, max |lambda| {p['max_modulus']:.3f} "
+            f"(valid {p['estimate_valid']}, {p['samples_used']} pairs), apex error "
+            f"{1e3 * p['apex_error']:.1f} mm"
+        )
+    print(f"bringup: {'ok' if summary['ok'] else 'FAILED'} in {wall:.1f} s, exit codes {codes}")
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(summary, indent=1, default=_json_default))
+    return 0 if summary["ok"] else 1
+
+
+def _json_default(o):
+    if isinstance(o, float) and math.isnan(o):
+        return None
+    return str(o)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,49 @@
+"""``composed``: the simulator, estimator, controller and monitor nodes in one process with one
+EventsExecutor (lower latency than separate processes). ``--config`` takes the JSON the bringup
+builds: {"sim": {...}, "estimator": {...}, "controller": {...}, "monitor": {...}}."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import rclpy
+
+from hopper_control.controller_node import ControllerNode
+from hopper_control.estimator_node import EstimatorNode
+from hopper_control.monitor_node import MonitorNode
+from hopper_sim.node_util import make_executor, spin_until_shutdown
+from hopper_sim.sim_node import SimulatorNode
+
+CLASSES = {
+    "sim": SimulatorNode,
+    "estimator": EstimatorNode,
+    "controller": ControllerNode,
+    "monitor": MonitorNode,
+}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="composed")
+    ap.add_argument("--config", default="{}")
+    a, rest = ap.parse_known_args(argv)
+    cfg = json.loads(a.config)
+    rclpy.init(args=rest)
+    nodes = [cls(**cfg.get(name, {})) for name, cls in CLASSES.items()]
+    ex = make_executor()
+    for n in nodes:
+        ex.add_node(n)
+    try:
+        spin_until_shutdown(ex)
+    finally:
+        for n in nodes:
+            if hasattr(n, "on_shutdown"):
+                n.on_shutdown()
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

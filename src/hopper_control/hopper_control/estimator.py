@@ -1,0 +1,291 @@
+"""Phase (domain) estimator of the hopper, ROS-free: a filter over the hybrid dynamics.
+
+A bank of Kalman filters, one per domain, each with the domain's exact discrete flow (the
+model's augmented flow over one control period with the measured motor force). Every period,
+each filter predicts from the common estimate (projected onto its domain's contacts, which is
+the plastic impact for a newly closed contact), is corrected by the measurement, and scores its
+innovation likelihood. The domain with the highest posterior (likelihoods times a sticky
+transition prior, plus a physical-consistency check of the contact forces and gaps) wins and its
+estimate becomes the common one. This works with every measured subset: with the series spring
+measured the foot height is (nearly) observed; without it, the foot's state is inferred from the
+body's motion through the model.
+
+Events: touchdown, liftoff, unlock, lock from domain changes (with a minimum dwell, the
+hysteresis), apex where the estimated total momentum crosses zero going down in flight.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from hopper_description.model import BOTTOM, GROUND, STOP, Domain, HopperModel, contacts_of
+
+DOMAINS = tuple(Domain)
+TENSILE_N = 1.0  # [N] contact forces below -TENSILE_N count against a domain
+EVENT_NAMES = ("touchdown", "liftoff", "unlock", "lock", "apex", "bottom_strike", "bottom_release")
+
+
+@dataclass
+class EstimatorConfig:
+    period: float = 1e-3  # [s] control period
+    pos_std: tuple[float, float, float] = (5e-5, 5e-6, 5e-5)  # [m] of z_b, y, delta
+    vel_std: tuple[float, float, float] = (5e-3, 5e-4, 5e-3)  # [m/s]
+    measured_pos: tuple[bool, bool, bool] = (True, True, True)
+    measured_vel: tuple[bool, bool, bool] = (True, True, True)
+    accel_std: float = 2.0  # [m/s^2] process noise (unmodelled forces)
+    stay_prob: float = 0.98  # prior probability of staying in a domain per period
+    min_dwell: int = 1  # periods a new domain must win before it is accepted (hysteresis)
+    min_flight: float = 0.03  # [s] a stance sooner than this after a lift-off is the same hop
+
+
+@dataclass
+class EstimatorOutput:
+    t: float
+    domain: Domain
+    confidence: float
+    x: np.ndarray  # (6,) q, q'
+    hop_index: int
+    time_since_touchdown: float
+    foot_height: float
+    ground_force: float
+    hardstop_force: float
+    energy: float
+    events: list[tuple[str, Domain, Domain]] = field(default_factory=list)
+
+
+class PhaseEstimator:
+    """Feed one measurement per control period with :meth:`update`.
+
+    Each domain's filter runs with its steady-state gain (the domains are LTI with fixed
+    noise), so a period costs a few small matrix-vector products per domain.
+    """
+
+    def __init__(self, model: HopperModel, config: EstimatorConfig | None = None):
+        self.model = model
+        self.cfg = cfg = config or EstimatorConfig()
+        h = cfg.period
+        rows, std = [], []
+        for i in range(3):
+            if cfg.measured_pos[i]:
+                r = np.zeros(6)
+                r[i] = 1.0
+                rows.append(r)
+                std.append(cfg.pos_std[i])
+        for i in range(3):
+            if cfg.measured_vel[i]:
+                r = np.zeros(6)
+                r[3 + i] = 1.0
+                rows.append(r)
+                std.append(cfg.vel_std[i])
+        H = self._H = np.array(rows)
+        R = np.diag(np.square(std))
+        self._mask = np.concatenate([cfg.measured_pos, cfg.measured_vel])
+        self._f = {}
+        for d in DOMAINS:
+            Ab, Lb = model.augmented_flow(d)
+            E = scipy.linalg.expm(Ab * h)
+            T, t0 = self._projector(d)
+            F = E[:6, :6] @ T  # project onto the domain, then flow one period
+            g_u = E[:6, 6]
+            g_0 = E[:6, 8] + E[:6, :6] @ t0
+            Qc = np.zeros((6, 6))
+            Qc[3:, 3:] = cfg.accel_std**2 * np.eye(3)
+            Q = T @ (E[:6, :6] @ Qc @ E[:6, :6].T * h) @ T.T + 1e-14 * np.eye(6)
+            P = np.eye(6) * 1e-6
+            for _ in range(400):  # steady-state Riccati iteration
+                Pp = F @ P @ F.T + Q
+                S = H @ Pp @ H.T + R
+                K = Pp @ H.T @ np.linalg.inv(S)
+                P = T @ ((np.eye(6) - K @ H) @ Pp) @ T.T
+            S_inv = np.linalg.inv(S)
+            const = -0.5 * (np.linalg.slogdet(S)[1] + len(std) * math.log(2 * math.pi))
+            self._f[d] = (F, g_u, g_0, K, S_inv, const, T, t0, Lb)
+        # Stacked over the domains for one vectorized update per period.
+        ds = DOMAINS
+        self._Fs = np.array([self._f[d][0] for d in ds])
+        self._gus = np.array([self._f[d][1] for d in ds])
+        self._g0s = np.array([self._f[d][2] for d in ds])
+        self._Ks = np.array([self._f[d][3] for d in ds])
+        self._Sis = np.array([self._f[d][4] for d in ds])
+        self._consts = np.array([self._f[d][5] for d in ds])
+        self._Ts = np.array([self._f[d][6] for d in ds])
+        self._t0s = np.array([self._f[d][7] for d in ds])
+        Lpad = np.zeros((len(ds), 2, 9))
+        Lmask = np.zeros((len(ds), 2), bool)
+        for i, d in enumerate(ds):
+            Lb = self._f[d][8]
+            Lpad[i, : len(Lb)] = Lb
+            Lmask[i, : len(Lb)] = True
+        self._Lpad, self._Lmask = Lpad, Lmask
+        l_leg, y_s = model.params.l_leg, model.params.y_stroke
+        self._foot_free = np.array([GROUND not in contacts_of(d) for d in ds])
+        self._stop_free = np.array([STOP not in contacts_of(d) for d in ds])
+        self._bottom_free = np.array([BOTTOM not in contacts_of(d) for d in ds])
+        self._l_leg, self._y_stroke = l_leg, y_s
+        self.reset()
+
+    def _projector(self, d: Domain):
+        """Affine map ``x -> T x + t0`` onto the domain's contacts: positions onto the closed
+        contacts, velocities by the plastic reset map (the impact)."""
+        m = self.model
+        T = np.eye(6)
+        t0 = np.zeros(6)
+        for c in contacts_of(d):
+            if c == GROUND:
+                T[2, :] = 0.0
+                T[2, 0] = -1.0
+                t0[2] = m.params.l_leg
+            elif c == STOP:
+                T[1, :] = 0.0
+            elif c == BOTTOM:
+                T[1, :] = 0.0
+                t0[1] = m.params.y_stroke
+        if contacts_of(d):
+            T[3:, 3:] = m.reset_map(np.eye(3), d)
+        return T, t0
+
+    def reset(self, x0=None, domain: Domain = Domain.FLIGHT_LOCKED):
+        self.x = None if x0 is None else np.asarray(x0, float).copy()
+        self.domain = Domain(domain)
+        self._candidate, self._candidate_count = self.domain, 0
+        self._candidate_t = 0.0
+        self.prob = {d: (1.0 if d == self.domain else 0.0) for d in DOMAINS}
+        self.hop_index = 0
+        self.t_touchdown: float | None = None
+        self._p_prev: float | None = None
+        self._t_liftoff: float | None = None
+        self._flight_prev: tuple[float, float, float] | None = None  # t, foot height, velocity
+
+    # -- main ---------------------------------------------------------------------------------
+    def update(self, t: float, pos, vel, u: float) -> EstimatorOutput:
+        """One period: measured positions/velocities (NaN where not measured), and the motor
+        force u that acted during the period that just ended."""
+        z = np.concatenate([np.asarray(pos, float), np.asarray(vel, float)])[self._mask]
+        if self.x is None:  # first sample: start from the measurement
+            x = np.zeros(6)
+            x[np.flatnonzero(self._mask)] = z
+            self.x = x
+        if not np.all(np.isfinite(z)) or not math.isfinite(u):
+            return self._output(t, 0.0, [])  # a bad sample: keep the estimate, no update
+        p_stay = self.cfg.stay_prob
+        nd = len(DOMAINS)
+        xp = self._Fs @ self.x + self._gus * u + self._g0s  # (nd, 6)
+        nu = z[None, :] - xp @ self._H.T  # (nd, nz)
+        xu = np.einsum("dij,dj->di", self._Ts, xp + np.einsum("dij,dj->di", self._Ks, nu))
+        xu += self._t0s
+        ll = self._consts - 0.5 * np.einsum("di,dij,dj->d", nu, self._Sis, nu)
+        cur = DOMAINS.index(self.domain)
+        prior = np.full(nd, math.log((1 - p_stay) / (nd - 1)))
+        prior[cur] = math.log(p_stay)
+        ll += prior + self._consistency_all(xu, u)
+        ib = int(np.argmax(ll))
+        best = DOMAINS[ib]
+        w = np.exp(ll - ll[ib])
+        w /= w.sum()
+        self.prob = dict(zip(DOMAINS, w.tolist(), strict=True))
+        post = {d: xu[i] for i, d in enumerate(DOMAINS)}
+        # Hysteresis: a new domain must win min_dwell periods in a row.
+        events = []
+        if best != self.domain:
+            if best == self._candidate:
+                self._candidate_count += 1
+            else:
+                self._candidate, self._candidate_count, self._candidate_t = best, 1, t
+            if self._candidate_count >= self.cfg.min_dwell:
+                events = self._transition(self.domain, best, t)
+                self.domain = best
+                self._candidate_count = 0
+        else:
+            self._candidate, self._candidate_count = best, 0
+        self.x = post[self.domain]
+        if not self.domain.stance and not best.stance:  # not while a touchdown is pending
+            m = self.model
+            zf = m.foot_height(self.x[:3])
+            if zf >= 0.0:  # the last flight estimate with the foot still above the ground
+                self._flight_prev = (t, zf, m.foot_velocity(self.x[3:]))
+        # Apex: total momentum crosses zero going down, in flight.
+        p_now = self.model.momentum(self.x[3:])
+        if not self.domain.stance and self._p_prev is not None and self._p_prev > 0 >= p_now:
+            events.append(("apex", self.domain, self.domain))
+        self._p_prev = p_now
+        return self._output(t, u, events)
+
+    def _consistency_all(self, xu: np.ndarray, u: float) -> np.ndarray:
+        """Log-penalties of all domains at once (tensile contacts, penetration)."""
+        X = np.concatenate(
+            [xu, np.full((len(xu), 1), u), np.zeros((len(xu), 1)), np.ones((len(xu), 1))], axis=1
+        )
+        lam = np.einsum("dci,di->dc", self._Lpad, X)
+        tensile = np.where(self._Lmask & (lam < -TENSILE_N), (-lam - TENSILE_N) / TENSILE_N, 0.0)
+        pen = -np.minimum(50.0, tensile).sum(1)
+        foot = xu[:, 0] + xu[:, 2] - self._l_leg
+        pen -= np.where(self._foot_free & (foot < -2e-3), np.minimum(50, (-foot - 2e-3) / 1e-3), 0)
+        y = xu[:, 1]
+        pen -= np.where(self._stop_free & (y < -2e-4), np.minimum(50, (-y - 2e-4) / 1e-4), 0)
+        over = y - self._y_stroke
+        pen -= np.where(self._bottom_free & (over > 2e-4), np.minimum(50, (over - 2e-4) / 1e-4), 0)
+        return pen
+
+    def _transition(self, a: Domain, b: Domain, t: float):
+        ev = []
+        if (
+            not a.stance
+            and b.stance
+            and self._t_liftoff is not None
+            and (t - self._t_liftoff < self.cfg.min_flight)
+        ):
+            # Back on the ground right after a lift-off: the lift-off was the shock of an
+            # internal impact, not a flight. Same hop, no time reset.
+            pass
+        elif not a.stance and b.stance:
+            self.hop_index += 1
+            # The touchdown happened before the dwell confirmed it: extrapolate the last
+            # flight estimate of the foot to the ground, within the periods since then.
+            t_td = self._candidate_t
+            if self._flight_prev is not None:
+                tf, zf, vf = self._flight_prev
+                if vf < -1e-6:
+                    t_td = min(max(tf + zf / -vf, tf), t)
+            self.t_touchdown = t_td
+            ev.append(("touchdown", a, b))
+        if a.stance and not b.stance:
+            self._t_liftoff = t
+            ev.append(("liftoff", a, b))
+        if a.locked and not b.locked:
+            ev.append(("unlock", a, b))
+        if not a.locked and b.locked:
+            ev.append(("lock", a, b))
+        a_bottom = BOTTOM in contacts_of(a)
+        b_bottom = BOTTOM in contacts_of(b)
+        if not a_bottom and b_bottom:
+            ev.append(("bottom_strike", a, b))
+        if a_bottom and not b_bottom:
+            ev.append(("bottom_release", a, b))
+        return ev
+
+    def _output(self, t, u, events) -> EstimatorOutput:
+        m, x, d = self.model, self.x, self.domain
+        Lb = self._f[d][8]
+        lam = Lb[:, :6] @ x + Lb[:, 6] * u + Lb[:, 8] if len(Lb) else []
+        f = dict(zip(contacts_of(d), lam, strict=True))
+        if BOTTOM in f:
+            f[STOP] = -f.pop(BOTTOM)  # HopState.hardstop_force: < 0 at the lower end
+        return EstimatorOutput(
+            t=t,
+            domain=d,
+            confidence=float(self.prob.get(d, 0.0)),
+            x=x.copy(),
+            hop_index=self.hop_index,
+            time_since_touchdown=(t - self.t_touchdown)
+            if self.t_touchdown is not None
+            else math.nan,
+            foot_height=0.0 if d.stance else max(0.0, m.foot_height(x[:3])),
+            ground_force=max(0.0, float(f.get(GROUND, 0.0))),
+            hardstop_force=float(f.get(STOP, 0.0)),
+            energy=m.energy(x[:3], x[3:]).total,
+            events=events,
+        )

@@ -1,0 +1,120 @@
+"""Phase estimator node: the hybrid-dynamics filter over joint_states (never ground truth).
+
+Subscribes: joint_states (sensor_msgs/JointState, best effort), robot_parameters
+  (hopper_msgs/HopperParameters, transient local: the model is built from it).
+Publishes:  hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_msgs/HopEvent,
+  reliable), /diagnostics.
+Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std_scale,
+  vel_std_scale (multipliers of the default measurement noise). The measured subset is taken
+  from the first joint_states message (NaN = not measured).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from hopper_description.model import HopperModel
+from hopper_description.ros_conversions import params_from_msg
+from hopper_msgs.msg import HopEvent, HopperParameters, HopState
+from hopper_sim.node_util import declare, qos_best_effort, qos_reliable, run_node, stamp_to_float
+
+from .estimator import EstimatorConfig, PhaseEstimator
+from .ros_conversions import hop_event_msg, hop_state_msg
+
+JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
+
+
+class EstimatorNode(Node):
+    def __init__(self, **overrides):
+        super().__init__(
+            "hopper_estimator",
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
+        self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
+        self.accel_std = declare(self, "accel_std", 2.0, "process noise [m/s^2]", (1e-3, 1e3))
+        self.stay = declare(self, "stay_prob", 0.98, "domain stay prior", (0.5, 0.99999))
+        self.dwell = declare(self, "min_dwell", 1, "periods to accept a domain", (1, 20))
+        self.ps = declare(self, "pos_std_scale", 1.0, "position noise multiplier", (0.01, 100.0))
+        self.vs = declare(self, "vel_std_scale", 1.0, "velocity noise multiplier", (0.01, 100.0))
+        self.est: PhaseEstimator | None = None
+        self.model: HopperModel | None = None
+        self.count = 0
+        self.events = 0
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
+        self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
+        self.pub_state = self.create_publisher(HopState, "hop_state", qos_best_effort())
+        self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_reliable())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self.publish_diagnostics)
+
+    def on_params(self, msg):
+        self.model = HopperModel(params_from_msg(msg))
+        self.est = None  # rebuilt at the next sample with the new model
+
+    def on_joints(self, msg: JointState):
+        if self.model is None:
+            return
+        idx = [msg.name.index(j) for j in JOINTS]
+        pos = np.array([msg.position[i] for i in idx])
+        vel = np.array([msg.velocity[i] for i in idx]) if msg.velocity else np.full(3, np.nan)
+        u = msg.effort[idx[1]] if msg.effort else 0.0
+        if self.est is None:
+            base = EstimatorConfig()
+            cfg = EstimatorConfig(
+                period=self.period,
+                pos_std=tuple(self.ps * v for v in base.pos_std),
+                vel_std=tuple(self.vs * v for v in base.vel_std),
+                measured_pos=tuple(bool(np.isfinite(v)) for v in pos),
+                measured_vel=tuple(bool(np.isfinite(v)) for v in vel),
+                accel_std=self.accel_std,
+                stay_prob=self.stay,
+                min_dwell=self.dwell,
+            )
+            self.est = PhaseEstimator(self.model, cfg)
+            x0 = np.zeros(6)
+            x0[:3] = np.where(np.isfinite(pos), pos, 0.0)
+            if not np.isfinite(pos[2]):
+                x0[2] = 0.0
+            self.est.reset(x0)
+        t = stamp_to_float(msg.header.stamp)
+        out = self.est.update(t, pos, vel, u if math.isfinite(u) else 0.0)
+        self.count += 1
+        state = hop_state_msg(out, msg.header.stamp, u)
+        for kind, a, b in out.events:
+            self.pub_events.publish(hop_event_msg(kind, a, b, state))
+            self.events += 1
+        self.pub_state.publish(state)
+
+    def publish_diagnostics(self):
+        st = DiagnosticStatus(name=f"{self.get_name()}: phase estimator", hardware_id="hopper")
+        st.level = DiagnosticStatus.OK if self.est is not None else DiagnosticStatus.WARN
+        st.message = "estimating" if self.est is not None else "waiting for robot_parameters"
+        st.values = [
+            KeyValue(key="samples", value=str(self.count)),
+            KeyValue(key="events", value=str(self.events)),
+        ]
+        if self.est is not None:
+            st.values.append(KeyValue(key="domain", value=self.est.domain.label))
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args=None):
+    run_node(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

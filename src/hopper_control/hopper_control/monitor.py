@@ -1,0 +1,116 @@
+"""Poincare monitor, ROS-free: the apex return map estimated from measured hops.
+
+At every apex the section state ``s_k`` (by default the apex body height ``z_b``; optionally
+more coordinates) is recorded. Over a sliding window of consecutive pairs the affine map
+``s_{k+1} = J s_k + c`` is fitted by least squares; the fixed point is ``(I - J)^-1 c``.
+
+Conditioning: near the fixed point consecutive apexes barely differ, so the regressor
+``[s_k, 1]`` becomes rank deficient. The estimate is reported valid only when the window's
+spread in every section coordinate exceeds ``min_spread`` and the regressor's condition number
+stays below ``max_condition``; the transient after the start (an initial apex off the target)
+and small deliberate perturbations (the simulator's Perturb service) provide that spread. A
+small ridge term keeps the solve finite meanwhile.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class MonitorReport:
+    hop_index: int
+    section_state: np.ndarray
+    fixed_point: np.ndarray
+    jacobian: np.ndarray
+    eigenvalues: np.ndarray
+    max_modulus: float
+    valid: bool
+    condition_number: float
+    samples_used: int
+    apex_height: float
+    apex_clearance: float
+    apex_error: float
+    energy: float
+    energy_change: float
+    peak_force: float
+    mechanical_work: float
+
+
+class PoincareMonitor:
+    def __init__(
+        self,
+        target_clearance: float,
+        window: int = 12,
+        min_spread: float = 2e-4,
+        max_condition: float = 1e6,
+    ):
+        self.target = target_clearance
+        self.window = window
+        self.min_spread = min_spread
+        self.max_condition = max_condition
+        self.samples: deque = deque(maxlen=window + 1)
+        self._last_energy: float | None = None
+        self._peak = 0.0
+        self._work = 0.0
+        self.last: MonitorReport | None = None
+
+    def on_sample(self, u: float, yd: float, dt: float):
+        """Per control period: accumulate the hop's peak force and mechanical work."""
+        self._peak = max(self._peak, abs(u))
+        self._work += abs(u * yd) * dt
+
+    def on_apex(self, hop_index: int, section, apex_height, clearance, energy) -> MonitorReport:
+        s = np.atleast_1d(np.asarray(section, float))
+        self.samples.append(s)
+        S = np.array(self.samples)
+        n = S.shape[1]
+        J = np.full((n, n), np.nan)
+        fp = np.full(n, np.nan)
+        eig = np.full(n, np.nan, dtype=complex)
+        cond, valid, used = float("inf"), False, len(S) - 1
+        if used >= n + 2:
+            X = np.hstack([S[:-1], np.ones((used, 1))])
+            Y = S[1:]
+            spread = np.ptp(S[:-1], axis=0)
+            scale = np.maximum(spread, 1e-12)
+            Xs = X.copy()
+            Xs[:, :n] = (X[:, :n] - S[:-1].mean(axis=0)) / scale
+            cond = float(np.linalg.cond(Xs))
+            ridge = 1e-9
+            A = np.linalg.solve(X.T @ X + ridge * np.eye(n + 1), X.T @ Y)  # (n+1, n)
+            J = A[:n].T
+            c = A[n]
+            eig = np.linalg.eigvals(J)
+            try:
+                fp = np.linalg.solve(np.eye(n) - J, c)
+            except np.linalg.LinAlgError:
+                pass
+            valid = bool(np.all(spread > self.min_spread) and cond < self.max_condition)
+        de = 0.0 if self._last_energy is None else energy - self._last_energy
+        self._last_energy = energy
+        rep = MonitorReport(
+            hop_index=hop_index,
+            section_state=s,
+            fixed_point=fp,
+            jacobian=J,
+            eigenvalues=eig,
+            max_modulus=float(np.max(np.abs(eig))) if np.all(np.isfinite(eig)) else float("nan"),
+            valid=valid,
+            condition_number=cond,
+            samples_used=max(0, used),
+            apex_height=float(apex_height),
+            apex_clearance=float(clearance),
+            apex_error=float(clearance - self.target),
+            energy=float(energy),
+            energy_change=float(de),
+            peak_force=self._peak,
+            mechanical_work=self._work,
+        )
+        self._peak = 0.0
+        self._work = 0.0
+        self.last = rep
+        return rep

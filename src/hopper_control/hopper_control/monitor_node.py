@@ -1,0 +1,125 @@
+"""Poincare monitor node: the apex return map estimated from the measured hops.
+
+Subscribes: hop_events (hopper_msgs/HopEvent, reliable; apexes), hop_state (best effort; peak
+  force and mechanical work per hop).
+Publishes:  poincare (hopper_msgs/PoincareReport, reliable + transient local), /diagnostics
+  (WARN when max |lambda| exceeds warn_modulus, ERROR at 1 or above).
+Parameters: target_clearance [m] (settable), section (comma-separated of z_b, y, delta, yd,
+  deltad), window (apex pairs), min_spread [m], warn_modulus, control_period [s].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from hopper_msgs.msg import HopEvent, HopState, PoincareReport
+from hopper_sim.node_util import declare, qos_best_effort, qos_reliable, run_node
+
+from .monitor import PoincareMonitor
+
+INDEX = {"z_b": ("q", 0), "y": ("q", 1), "delta": ("q", 2), "yd": ("qd", 1), "deltad": ("qd", 2)}
+
+
+class MonitorNode(Node):
+    def __init__(self, **overrides):
+        super().__init__(
+            "hopper_monitor",
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
+        target = declare(
+            self, "target_clearance", 0.3, "target clearance [m]", (0.0, 1.0), read_only=False
+        )
+        section = declare(self, "section", "z_b", "apex section coordinates")
+        window = declare(self, "window", 12, "apex pairs in the fit", (3, 200))
+        spread = declare(self, "min_spread", 2e-4, "spread for a valid fit [m]", (0.0, 1.0))
+        self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
+        self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
+        self.names = [s.strip() for s in section.split(",") if s.strip()]
+        bad = [n for n in self.names if n not in INDEX]
+        if bad or not self.names:
+            raise ValueError(f"parameter 'section': {bad or section!r} not in {sorted(INDEX)}")
+        self.mon = PoincareMonitor(target, window=window, min_spread=spread)
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.pub = self.create_publisher(PoincareReport, "poincare", latched)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
+        self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
+        self.add_on_set_parameters_callback(self.on_set)
+        self.create_timer(1.0, self.publish_diagnostics)
+
+    def on_set(self, params):
+        for p in params:
+            if p.name == "target_clearance":
+                self.mon.target = float(p.value)
+        return SetParametersResult(successful=True)
+
+    def on_state(self, msg: HopState):
+        self.mon.on_sample(msg.actuator_force, msg.qd[1], self.period)
+
+    def on_event(self, msg: HopEvent):
+        if msg.event != HopEvent.APEX:
+            return
+        st = msg.state
+        s = [getattr(st, INDEX[n][0])[INDEX[n][1]] for n in self.names]
+        r = self.mon.on_apex(st.hop_index, s, st.q[0], st.foot_height, st.energy)
+        rep = PoincareReport()
+        rep.header = msg.header
+        rep.hop_index = r.hop_index
+        rep.section_names = self.names
+        rep.section_state = [float(v) for v in r.section_state]
+        rep.fixed_point = [float(v) for v in r.fixed_point]
+        rep.jacobian = [float(v) for v in np.asarray(r.jacobian).ravel()]
+        rep.eigenvalues_real = [float(v.real) for v in r.eigenvalues]
+        rep.eigenvalues_imag = [float(v.imag) for v in r.eigenvalues]
+        rep.max_modulus = r.max_modulus
+        rep.estimate_valid = r.valid
+        rep.condition_number = r.condition_number if math.isfinite(r.condition_number) else -1.0
+        rep.samples_used = r.samples_used
+        rep.apex_height = r.apex_height
+        rep.apex_clearance = r.apex_clearance
+        rep.target_clearance = self.mon.target
+        rep.apex_error = r.apex_error
+        rep.energy = r.energy
+        rep.energy_change = r.energy_change
+        rep.peak_force = r.peak_force
+        rep.mechanical_work = r.mechanical_work
+        self.pub.publish(rep)
+
+    def publish_diagnostics(self):
+        r = self.mon.last
+        st = DiagnosticStatus(name=f"{self.get_name()}: Poincare monitor", hardware_id="hopper")
+        if r is None or not r.valid:
+            st.level, st.message = DiagnosticStatus.OK, "collecting apexes"
+        elif r.max_modulus >= 1.0:
+            st.level, st.message = DiagnosticStatus.ERROR, f"unstable: |lambda| {r.max_modulus:.3f}"
+        elif r.max_modulus > self.warn:
+            st.level, st.message = DiagnosticStatus.WARN, f"near 1: |lambda| {r.max_modulus:.3f}"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, f"stable: |lambda| {r.max_modulus:.3f}"
+        if r is not None:
+            st.values = [
+                KeyValue(key="hop", value=str(r.hop_index)),
+                KeyValue(key="apex_error_m", value=f"{r.apex_error:.4f}"),
+            ]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args=None):
+    run_node(MonitorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+"""Message conversions of hopper_control (needs ROS): estimator output -> HopState/HopEvent."""
+
+from __future__ import annotations
+
+import math
+
+from hopper_msgs.msg import HopEvent, HopState
+
+EVENT_CODES = {
+    "touchdown": HopEvent.TOUCHDOWN,
+    "liftoff": HopEvent.LIFTOFF,
+    "unlock": HopEvent.UNLOCK,
+    "lock": HopEvent.LOCK,
+    "apex": HopEvent.APEX,
+    "bottom_strike": HopEvent.BOTTOM_STRIKE,
+    "bottom_release": HopEvent.BOTTOM_RELEASE,
+}
+
+
+def hop_state_msg(out, stamp, u: float) -> HopState:
+    s = HopState()
+    s.header.stamp = stamp
+    s.header.frame_id = "world"
+    s.domain = int(out.domain)
+    s.domain_confidence = float(out.confidence)
+    s.hop_index = int(out.hop_index)
+    s.time_since_touchdown = float(out.time_since_touchdown)
+    s.q = out.x[:3].tolist()
+    s.qd = out.x[3:].tolist()
+    s.foot_height = float(out.foot_height)
+    s.ground_force = float(out.ground_force)
+    s.hardstop_force = float(out.hardstop_force)
+    s.energy = float(out.energy)
+    s.actuator_force = float(u) if math.isfinite(u) else 0.0
+    return s
+
+
+def hop_event_msg(kind: str, before, after, state: HopState) -> HopEvent:
+    e = HopEvent()
+    e.header = state.header
+    e.event = EVENT_CODES[kind]
+    e.hop_index = state.hop_index
+    e.domain_before = int(before)
+    e.domain_after = int(after)
+    e.state = state
+    return e

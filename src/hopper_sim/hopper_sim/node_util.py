@@ -1,0 +1,120 @@
+"""Small helpers shared by the hopper nodes: declared parameters with descriptors and ranges,
+QoS profiles, time stamps, and a main() that spins with the EventsExecutor and shuts down
+cleanly on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import signal
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+
+def declare(node, name, default, description, allowed=None, read_only=True):
+    """Declare a parameter with a descriptor; ``allowed`` is (min, max) or a list of strings.
+
+    Out-of-range ``set`` calls are refused by rclpy for numeric ranges; string choices are
+    checked here and the node refuses with the field, the value and the allowed set.
+    """
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if isinstance(allowed, tuple):
+        lo, hi = allowed
+        if isinstance(default, bool):
+            pass
+        elif isinstance(default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
+    if isinstance(allowed, list):
+        d.additional_constraints = f"one of {allowed}"
+    value = node.declare_parameter(name, default, d).value
+    if isinstance(allowed, list) and value not in allowed:
+        raise ValueError(f"parameter '{name}': value {value!r} is not one of {allowed}")
+    if isinstance(allowed, tuple) and not isinstance(default, bool):
+        lo, hi = allowed
+        if not lo <= value <= hi:
+            raise ValueError(f"parameter '{name}': value {value} outside [{lo}, {hi}]")
+    return value
+
+
+def refuse(reason: str) -> SetParametersResult:
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def qos_best_effort(depth: int = 1) -> QoSProfile:
+    return QoSProfile(
+        depth=depth, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
+    )
+
+
+def qos_reliable(depth: int = 50) -> QoSProfile:
+    return QoSProfile(
+        depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+    )
+
+
+def time_msg(t: float) -> Time:
+    sec = int(t // 1)
+    nsec = round((t - sec) * 1e9)
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return Time(sec=sec, nanosec=nsec)
+
+
+def stamp_to_float(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def make_executor():
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+
+
+def spin_until_shutdown(ex):
+    """Spin until SIGINT/SIGTERM. spin_once in a loop: EventsExecutor.spin() was seen to stall
+    after a few timer callbacks in these wheels, spin_once does not."""
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    try:
+        while rclpy.ok() and not stop:
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except RuntimeError:
+                if stop or not rclpy.ok():  # the context went away under the executor
+                    break
+                raise
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+
+
+def run_node(factory, args=None, **kwargs):
+    """Create the node, spin it, and shut down cleanly on SIGINT or SIGTERM."""
+    rclpy.init(args=args)
+    try:
+        node = factory(**kwargs)
+    except Exception as e:
+        print(f"{getattr(factory, '__name__', factory)}: {e}", flush=True)
+        rclpy.try_shutdown()
+        raise SystemExit(2) from e
+    ex = make_executor()
+    ex.add_node(node)
+    try:
+        spin_until_shutdown(ex)
+    finally:
+        if hasattr(node, "on_shutdown"):
+            node.on_shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
