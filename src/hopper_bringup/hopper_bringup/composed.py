@@ -13,7 +13,7 @@ import rclpy
 from hopper_control.controller_node import ControllerNode
 from hopper_control.estimator_node import EstimatorNode
 from hopper_control.monitor_node import MonitorNode
-from hopper_sim.node_util import make_executor, spin_until_shutdown
+from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown
 from hopper_sim.sim_node import SimulatorNode
 
 CLASSES = {
@@ -29,7 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default="{}")
     a, rest = ap.parse_known_args(argv)
     cfg = json.loads(a.config)
-    rclpy.init(args=rest)
+    init_ros(rest)
     nodes = [cls(**cfg.get(name, {})) for name, cls in CLASSES.items()]
     ex = make_executor()
     for n in nodes:

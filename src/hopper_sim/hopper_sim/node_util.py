@@ -83,26 +83,37 @@ def make_executor():
         return SingleThreadedExecutor()
 
 
+def init_ros(args=None):
+    """rclpy.init without rclpy's own signal handlers: SIGINT and SIGTERM only set a flag that
+    the spin loop checks, so nodes finish their last callback, publish their safe state and
+    shut down in order (rclpy's handler shuts the context down under a running callback)."""
+    from rclpy.signals import SignalHandlerOptions
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+
+_STOP: list[int] = []
+
+
+def _request_stop(*_):
+    _STOP.append(1)
+
+
 def spin_until_shutdown(ex):
     """Spin until SIGINT/SIGTERM. spin_once in a loop: EventsExecutor.spin() was seen to stall
     after a few timer callbacks in these wheels, spin_once does not."""
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, _request_stop)
+    signal.signal(signal.SIGINT, _request_stop)
     try:
-        while rclpy.ok() and not stop:
-            try:
-                ex.spin_once(timeout_sec=0.1)
-            except RuntimeError:
-                if stop or not rclpy.ok():  # the context went away under the executor
-                    break
-                raise
+        while rclpy.ok() and not _STOP:
+            ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
 
 
 def run_node(factory, args=None, **kwargs):
     """Create the node, spin it, and shut down cleanly on SIGINT or SIGTERM."""
-    rclpy.init(args=args)
+    init_ros(args)
     try:
         node = factory(**kwargs)
     except Exception as e:

@@ -1,0 +1,114 @@
+"""System tests of the node graph over real processes (lockstep, isolated DDS domain).
+
+Each test starts the bringup (which starts the simulator, estimator, controller and monitor as
+separate processes) and checks its JSON summary: hop heights from ground truth, the monitor's
+last report, the estimator's accuracy against ground truth.
+"""
+
+import itertools
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
+
+
+@pytest.fixture(scope="module")
+def traj_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("trajectories")
+
+
+def bringup(env, traj_dir, tmp_path, *args, timeout=240):
+    out = tmp_path / "summary.json"
+    cmd = [
+        str(BRINGUP),
+        "--trajectory-dir",
+        str(traj_dir),
+        "--json",
+        str(out),
+        "--timeout",
+        str(timeout - 20),
+        *args,
+    ]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.exists(), r.stdout[-3000:] + r.stderr[-3000:]
+    s = json.loads(out.read_text())
+    s["_returncode"], s["_stdout"], s["_stderr"] = r.returncode, r.stdout, r.stderr
+    return s
+
+
+def assert_ok(s):
+    assert s["_returncode"] == 0 and s["ok"], s["_stdout"][-2000:] + s["_stderr"][-3000:]
+
+
+def true_apexes(s, after=0):
+    return [(h["hop"], h["apex_clearance_true_m"]) for h in s["hops"] if h["hop"] > after]
+
+
+def test_double_spring_holds_0_3_m_and_is_stable(ros_env, traj_dir, tmp_path):
+    s = bringup(
+        ros_env, traj_dir, tmp_path, "--model", "double", "--clearance", "0.3", "--hops", "20"
+    )
+    assert_ok(s)
+    apexes = true_apexes(s, after=5)
+    assert len(apexes) >= 15
+    for hop, h in apexes:
+        assert abs(h - 0.3) <= 0.01, (hop, h)
+    p = s["poincare"]
+    assert p["estimate_valid"] and p["max_modulus"] < 1.0, p
+    # The estimator against ground truth: >= 99 % of samples in the true domain, touchdown
+    # detected within two control periods.
+    e = s["estimator"]
+    assert e["domain_agreement"] >= 0.99 and e["samples_compared"] > 5000, e
+    assert e["touchdown_delay_s_max"] <= 2e-3, e
+    assert set(s["exit_codes"].values()) <= {0, -2}
+
+
+def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
+    open_loop = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14")
+    errors = [abs(h - 0.3) for _hop, h in true_apexes(open_loop, after=5)]
+    fails = max(errors) > 0.05 or open_loop["poincare"]["max_modulus"] >= 1.0
+    assert fails, errors
+    pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14", "--pd")
+    assert_ok(pd)
+    errors = [abs(h - 0.3) for _hop, h in true_apexes(pd, after=5)]
+    assert max(errors) <= 0.025, errors  # holds the height (1.5 cm below: sampled 1 kHz PD)
+    assert max(errors) - min(errors) <= 0.01, errors  # and steadily
+
+
+def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_dir, tmp_path):
+    s = bringup(
+        ros_env,
+        traj_dir,
+        tmp_path,
+        "--model",
+        "double",
+        "--clearance",
+        "0.2",
+        "--hops",
+        "22",
+        "--switch",
+        "5:0.4",
+    )
+    assert_ok(s)
+    ap = dict(true_apexes(s))
+    assert all(abs(ap[h] - 0.2) <= 0.01 for h in (3, 4, 5)), ap
+    late = [ap[h] for h in sorted(ap) if h >= 18]
+    assert late and all(abs(h - 0.4) <= 0.025 for h in late), late
+    # Still approaching 0.4 monotonically (open-loop convergence, |lambda| about 0.8 there).
+    assert all(b >= a - 1e-3 for a, b in itertools.pairwise(late)), late
+    assert s["poincare"]["target_clearance"] == pytest.approx(0.4)
+
+
+def test_estimator_without_the_spring_sensor(ros_env, traj_dir, tmp_path):
+    """The predecessor robot's sensor set (body height and mover only): the model-based filter
+    still finds the domains; its accuracy is measured here and stated in the README."""
+    s = bringup(
+        ros_env, traj_dir, tmp_path, "--model", "double", "--hops", "8", "--sensor-set", "no_spring"
+    )
+    e = s["estimator"]
+    assert e["domain_agreement"] >= 0.97, e
+    assert e["touchdown_delay_s_max"] <= 6e-3, e
