@@ -1,0 +1,148 @@
+"""Single nodes over DDS: bad commands never reach the physics, the real-time watchdog zeroes
+the force, out-of-range parameters are refused."""
+
+import math
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from hopper_msgs.msg import ActuatorCommand, HopState
+from hopper_sim.node_util import qos_best_effort, stamp_to_float
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ROOT / "install/hopper_sim/lib/hopper_sim/sim_node"
+MONITOR = ROOT / "install/hopper_control/lib/hopper_control/monitor_node"
+
+
+@pytest.fixture
+def ros(ros_env):
+    rclpy.init()
+    node = rclpy.create_node("node_test")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def spin_until(node, cond, timeout=10.0):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and not cond():
+        rclpy.spin_once(node, timeout_sec=0.02)
+    return cond()
+
+
+def start(exe, env, *params):
+    args = [str(exe)]
+    if params:
+        args += ["--ros-args", *[a for p in params for a in ("-p", p)]]
+    return subprocess.Popen(args, env=env)
+
+
+def stop(p):
+    p.send_signal(2)
+    try:
+        return p.wait(10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        return "killed"
+
+
+def test_nan_inf_and_excess_commands_never_reach_the_physics(ros_env, ros):
+    sim = start(SIM, ros_env, "mode:=lockstep")
+    try:
+        truth, diag = [], {}
+        ros.create_subscription(HopState, "ground_truth", truth.append, qos_best_effort(50))
+
+        def on_diag(m):
+            for st in m.status:
+                if "simulator" in st.name:
+                    diag.update({kv.key: kv.value for kv in st.values})
+
+        ros.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+        pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+        assert spin_until(ros, lambda: truth)
+        for force in (math.nan, math.inf, -math.inf, 1e6, -1e6, 100.0):
+            last = truth[-1]
+            cmd = ActuatorCommand(mode=ActuatorCommand.MODE_FORCE, force=force)
+            cmd.header.stamp = last.header.stamp
+            n = len(truth)
+            t_last = stamp_to_float(last.header.stamp)
+            for _ in range(50):  # best effort: resend until the simulator has stepped
+                pub.publish(cmd)
+                if spin_until(
+                    ros,
+                    lambda n=n, t_last=t_last: (
+                        len(truth) > n and stamp_to_float(truth[-1].header.stamp) > t_last
+                    ),
+                    0.2,
+                ):
+                    break
+            applied = truth[-1].actuator_force
+            assert math.isfinite(applied)
+            assert abs(applied) <= 450.0
+            if not math.isfinite(force):
+                assert applied == 0.0
+            elif abs(force) > 450:
+                assert applied == math.copysign(450.0, force)
+            else:
+                assert applied == force
+        assert spin_until(ros, lambda: int(diag.get("rejected_nonfinite", 0)) >= 3, 5.0), diag
+        assert int(diag["clamped"]) >= 2
+    finally:
+        assert stop(sim) in (0, -2)
+
+
+def test_realtime_watchdog_zeroes_the_force_when_commands_stop(ros_env, ros):
+    sim = start(SIM, ros_env, "mode:=realtime", "watchdog_timeout:=0.02")
+    try:
+        truth = []
+        ros.create_subscription(HopState, "ground_truth", truth.append, qos_best_effort(100))
+        pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+        assert spin_until(ros, lambda: len(truth) > 10)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:  # a controller commanding -20 N at about 1 kHz
+            pub.publish(ActuatorCommand(mode=ActuatorCommand.MODE_FORCE, force=-20.0))
+            rclpy.spin_once(ros, timeout_sec=0.001)
+        assert any(s.actuator_force == -20.0 for s in truth[-100:])
+        t_stop = time.monotonic()
+        n = len(truth)
+        assert spin_until(ros, lambda: len(truth) > n + 200, 5.0)
+        zero_after = [i for i, s in enumerate(truth[n:]) if s.actuator_force == 0.0]
+        assert zero_after, "force never went to zero"
+        # 1 kHz samples: zeroed within the 20 ms watchdog plus scheduling slack
+        assert zero_after[0] <= 60, zero_after[0]
+        assert all(s.actuator_force == 0.0 for s in truth[n + zero_after[0] :])
+        assert time.monotonic() - t_stop < 5.0
+    finally:
+        assert stop(sim) in (0, -2)
+
+
+def test_out_of_range_parameter_is_refused(ros_env, ros):
+    mon = start(MONITOR, ros_env)
+    try:
+        cli = ros.create_client(SetParameters, "/hopper_monitor/set_parameters")
+        assert cli.wait_for_service(timeout_sec=15.0)
+
+        def set_target(v):
+            req = SetParameters.Request(
+                parameters=[
+                    Parameter(
+                        name="target_clearance",
+                        value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v),
+                    )
+                ]
+            )
+            fut = cli.call_async(req)
+            rclpy.spin_until_future_complete(ros, fut, timeout_sec=10.0)
+            return fut.result().results[0]
+
+        bad = set_target(5.0)
+        assert (not bad.successful and "target_clearance" in bad.reason) or "range" in bad.reason
+        assert set_target(0.25).successful
+    finally:
+        assert stop(mon) in (0, -2)
