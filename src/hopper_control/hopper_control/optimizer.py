@@ -45,11 +45,12 @@ class PhaseSpec:
 # Margins that keep the simulated playback on the optimizer's domain sequence (the optimum
 # otherwise rides on its bounds, where the slightest deviation of the playback becomes another
 # domain sequence): the ground still carries GROUND_MARGIN when the mover locks in stance (lock
-# strictly before lift-off), and a mover that never meets its stop keeps Y_MARGIN from both ends
-# of its travel.
+# strictly before lift-off), and a mover that never meets its stop keeps Y_MARGIN from its stop
+# and BOTTOM_MARGIN from the lower end of its travel (a sampled 1 kHz PD overshoots there).
 D4_MIN = 1e-5
 GROUND_MARGIN = 2.0  # N
-Y_MARGIN = 5e-3  # m
+Y_MARGIN = 1e-3  # m
+BOTTOM_MARGIN = 5e-3  # m
 
 
 def _flight(domain, actuated, n=16):
@@ -392,12 +393,12 @@ def solve_hop(
             opti.subject_to(X[4, 0] == 0)
         else:
             opti.subject_to(opti.bounded(0, P[1, :], p.y_stroke))
-            opti.subject_to(X[1, 1:-1] <= p.y_stroke - Y_MARGIN)
-            opti.subject_to(Xm[1, :] <= p.y_stroke - Y_MARGIN)
+            opti.subject_to(X[1, 1:-1] <= p.y_stroke - BOTTOM_MARGIN)
+            opti.subject_to(Xm[1, :] <= p.y_stroke - BOTTOM_MARGIN)
             if not any(
                 d.locked for d in (phases[i - 1].domain, phases[(i + 1) % len(phases)].domain)
             ):
-                opti.subject_to(opti.bounded(Y_MARGIN, P[1, :], p.y_stroke - Y_MARGIN))
+                opti.subject_to(opti.bounded(Y_MARGIN, P[1, :], p.y_stroke - BOTTOM_MARGIN))
         opti.subject_to(opti.bounded(p.delta_min, P[2, :], p.delta_max))
         if ph.actuated:
             opti.subject_to(opti.bounded(-p.f_peak, U, p.f_peak))
