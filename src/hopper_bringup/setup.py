@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "bringup = hopper_bringup.bringup:main",
             "composed = hopper_bringup.composed:main",
+            "record = hopper_bringup.recorder:main",
         ],
     },
 )

@@ -252,6 +252,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--trajectory-dir", type=Path, default=Path("out/trajectories"))
     ap.add_argument("--json", type=Path, help="write the summary as JSON")
+    ap.add_argument("--record", type=Path, help="record the run into this bag directory")
+    ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
     a = ap.parse_args(argv)
     if a.initial_clearance is None:
@@ -267,6 +269,27 @@ def main(argv=None) -> int:
     cfg = node_params(a)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs = {}
+    recorder = None
+    if a.record:  # started before the graph, so that the first messages are kept
+        recorder = subprocess.Popen(
+            [
+                *executable("hopper_bringup", "record"),
+                "--out",
+                str(a.record),
+                "--storage",
+                a.storage,
+                "--counts",
+                str(a.record) + ".counts.json",
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        line = recorder.stdout.readline()
+        if not line.startswith("record: writing"):
+            print(f"bringup: recorder failed to start: {line}", file=sys.stderr)
+            return 1
+        time.sleep(1.0)  # discovery of the recorder's subscriptions
     if a.composed:
         procs["composed"] = subprocess.Popen(
             [*executable("hopper_bringup", "composed"), "--config", json.dumps(cfg)], env=env
@@ -313,6 +336,15 @@ def main(argv=None) -> int:
             except subprocess.TimeoutExpired:
                 p.kill()
                 codes[n] = "killed"
+        if recorder is not None:  # last, after the nodes have stopped publishing
+            time.sleep(0.5)
+            recorder.send_signal(signal.SIGINT)
+            try:
+                codes["recorder"] = recorder.wait(timeout=20)
+                print(recorder.stdout.read(), end="")
+            except subprocess.TimeoutExpired:
+                recorder.kill()
+                codes["recorder"] = "killed"
         node.destroy_node()
         rclpy.try_shutdown()
     failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}

@@ -1,0 +1,108 @@
+"""Recording: the bag holds exactly what was published and other readers decode it."""
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
+
+from hopper_bringup.recorder import hopper_typestore
+
+ROOT = Path(__file__).resolve().parents[1]
+BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
+RECORD = ROOT / "install/hopper_bringup/lib/hopper_bringup/record"
+SIM_SECONDS = 60.0  # of simulated time at 1 kHz
+
+
+def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
+    bag = tmp_path / "run"
+    hops = int(SIM_SECONDS / 0.57) + 1
+    summary = tmp_path / "s.json"
+    r = subprocess.run(
+        [
+            str(BRINGUP),
+            "--hops",
+            str(hops),
+            "--composed",
+            "--no-evaluate",
+            "--record",
+            str(bag),
+            "--trajectory-dir",
+            str(tmp_path / "traj"),
+            "--json",
+            str(summary),
+            "--timeout",
+            "600",
+        ],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=660,
+    )
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    s = json.loads(summary.read_text())
+    counts = json.loads(Path(str(bag) + ".counts.json").read_text())
+
+    # Independent reader: mcap + mcap-ros2-support decode every message, custom types too.
+    stamps, gt_stamps, apex_hops, per_topic = [], set(), [], {}
+    with open(bag / "run.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
+            if channel.topic == "/joint_states":
+                stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+            elif channel.topic == "/ground_truth":
+                gt_stamps.add(round(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, 6))
+            elif channel.topic == "/hop_events" and msg.event == 5:
+                apex_hops.append(msg.hop_index)
+    assert per_topic == counts  # the bag holds what the recorder received, nothing lost on disk
+    k = np.round(np.array(stamps) / 1e-3).astype(int)
+    unique = np.unique(k)
+    # Every control period of the run, none missing, in order (resends only repeat a period).
+    assert unique[0] == 0 and np.array_equal(unique, np.arange(unique[-1] + 1)), "gap"
+    assert np.all(np.diff(k) >= 0), "out of order"
+    assert unique[-1] * 1e-3 >= SIM_SECONDS
+    assert {round(v * 1e-3, 6) for v in unique} <= gt_stamps | {round(unique[-1] * 1e-3, 6)}
+    assert sorted(set(apex_hops)) == [h["hop"] for h in s["hops"]][: len(set(apex_hops))]
+    assert per_topic["/robot_parameters"] == 1 and per_topic["/poincare"] >= hops - 2
+
+    # rosbags reads it back with the registered custom types.
+    ts = hopper_typestore()
+    with Reader(bag) as rd:
+        conns = [c for c in rd.connections if c.topic == "/hop_state"]
+        _c, _t, raw = next(rd.messages(connections=conns))
+        m = ts.deserialize_cdr(raw, "hopper_msgs/msg/HopState")
+        assert m.domain in (1, 2, 3, 4, 5, 6) and len(m.q) == 3
+
+
+def test_sigterm_leaves_a_readable_bag(ros_env, tmp_path):
+    bag = tmp_path / "b"
+    p = subprocess.Popen(
+        [str(RECORD), "--out", str(bag), "--storage", "sqlite3"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert p.stdout.readline().startswith("record: writing")
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(20) == 0
+    with Reader(bag) as rd:
+        assert {c.topic for c in rd.connections} >= {"/joint_states", "/hop_events"}
+        assert rd.message_count == 0
+
+
+def test_existing_bag_directory_is_refused(ros_env, tmp_path):
+    r = subprocess.run(
+        [str(RECORD), "--out", str(tmp_path)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "exists" in r.stderr
