@@ -53,7 +53,7 @@ def stop(p):
 
 
 def test_nan_inf_and_excess_commands_never_reach_the_physics(ros_env, ros):
-    sim = start(SIM, ros_env, "mode:=lockstep")
+    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0")
     try:
         truth, diag = [], {}
         ros.create_subscription(HopState, "ground_truth", truth.append, qos_best_effort(50))

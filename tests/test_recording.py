@@ -14,6 +14,7 @@ from rosbags.rosbag2 import Reader
 from hopper_bringup.recorder import hopper_typestore
 
 ROOT = Path(__file__).resolve().parents[1]
+ANALYZE = ROOT / "install/hopper_bringup/lib/hopper_bringup/analyze_bag"
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 RECORD = ROOT / "install/hopper_bringup/lib/hopper_bringup/record"
 SIM_SECONDS = 60.0  # of simulated time at 1 kHz
@@ -78,6 +79,40 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
         _c, _t, raw = next(rd.messages(connections=conns))
         m = ts.deserialize_cdr(raw, "hopper_msgs/msg/HopState")
         assert m.domain in (1, 2, 3, 4, 5, 6) and len(m.q) == 3
+
+    # Bag analysis: per-hop table and plots; a truncated bag fails clearly.
+    rep = tmp_path / "report"
+    r = subprocess.run(
+        [str(ANALYZE), "--bag", str(bag), "--out", str(rep)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    lines = (rep / "hops.csv").read_text().splitlines()
+    assert lines[0].startswith("hop,apex_time_s,apex_height_m,apex_clearance_m")
+    rows = [dict(zip(lines[0].split(","), ln.split(","), strict=True)) for ln in lines[1:]]
+    assert len(rows) >= hops - 2
+    assert all(abs(float(r_["apex_clearance_m"]) - 0.3) < 0.01 for r_ in rows[5:])
+    assert all(float(r_["peak_force_N"]) > 50 for r_ in rows)
+    for f in ("hops.md", "phase_portrait.png", "force_deflection.png"):
+        assert (rep / f).stat().st_size > 500
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    data = (bag / "run.mcap").read_bytes()
+    (broken / "broken.mcap").write_bytes(data[: len(data) // 3])
+    (broken / "metadata.yaml").write_text(
+        (bag / "metadata.yaml").read_text().replace("run.mcap", "broken.mcap")
+    )
+    r = subprocess.run(
+        [str(ANALYZE), "--bag", str(broken), "--out", str(tmp_path / "x")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "analyze_bag:" in r.stderr, r.stderr
 
 
 def test_sigterm_leaves_a_readable_bag(ros_env, tmp_path):

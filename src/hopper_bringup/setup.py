@@ -25,6 +25,7 @@ setup(
             "bringup = hopper_bringup.bringup:main",
             "composed = hopper_bringup.composed:main",
             "record = hopper_bringup.recorder:main",
+            "analyze_bag = hopper_bringup.analyze_bag:main",
         ],
     },
 )

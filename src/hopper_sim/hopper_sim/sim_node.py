@@ -71,6 +71,11 @@ class SimulatorNode(Node):
         self.resend = declare(self, "resend_timeout", 0.05, "lockstep resend [s]", (1e-3, 10.0))
         self.perturb_every = declare(self, "perturb_every", 0, "perturb every n apexes", (0, 1000))
         self.perturb_size = declare(self, "perturb_size", 0.005, "apex height kick [m]", (0.0, 0.1))
+        # Lockstep starts once this many subscribers listen on joint_states and ground_truth
+        # (a recorder started first then keeps the very first sample).
+        self.min_js = declare(self, "min_subscribers", 1, "joint_states listeners", (0, 100))
+        self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
+        self._started = False
         try:
             self.params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
         except ParameterError as e:
@@ -122,7 +127,7 @@ class SimulatorNode(Node):
             self.create_timer(self.resend, self.on_resend)
         else:
             self.create_timer(self.period, self.on_realtime_tick)
-        self.publish_state()
+            self._started = True
         self.get_logger().info(
             f"{self.params.model}-spring simulator, {self.mode}, "
             f"{1 / self.period:.0f} Hz, apex {self.clearance} m"
@@ -146,6 +151,8 @@ class SimulatorNode(Node):
         return float(f)
 
     def on_command(self, msg: ActuatorCommand):
+        if not self._started:
+            return
         if self.mode == "lockstep":
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             if abs(t - self.sim_time()) > 0.25 * self.period:
@@ -158,6 +165,12 @@ class SimulatorNode(Node):
             self._last_cmd_wall = time.monotonic()
 
     def on_resend(self):
+        if not self._started:
+            n_js = self.pub_js.get_subscription_count()
+            if n_js >= self.min_js and self.pub_gt.get_subscription_count() >= self.min_gt:
+                self._started = True
+                self.publish_state()
+            return
         if time.monotonic() - self._last_pub_wall > self.resend:
             self.counters["resent"] += 1
             self.publish_state()
@@ -250,7 +263,8 @@ class SimulatorNode(Node):
             self.k = 0
             self.force = 0.0
             resp.success, resp.message = True, f"reset to a {h:.3f} m apex"
-            self.publish_state()
+            if self._started:
+                self.publish_state()
         except ParameterError as e:
             resp.success, resp.message = False, str(e)
         return resp

@@ -1,0 +1,173 @@
+"""``analyze_bag``: per-hop metrics and plots from a recorded bag.
+
+    analyze_bag --bag runs/bag1 --out runs/report [--trajectory trajectories/double_0.30.npz]
+
+Reads hop_events, hop_state, joint_states and robot_parameters (no ground truth: the same works
+for a bag of the real robot) and writes ``hops.csv`` and ``hops.md`` (apex height and clearance,
+touchdown and lift-off times, stance duration, peak force, mechanical and electrical energy per
+hop), ``phase_portrait.png`` (z_b' against z_b over all hops, the optimal trajectory overlaid
+when given, as the paper's Fig. 6) and ``force_deflection.png``. A bad or truncated bag gives a
+clear error and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+
+from .recorder import hopper_typestore
+
+TOUCHDOWN, LIFTOFF, APEX = 1, 2, 5
+
+
+class BagError(RuntimeError):
+    pass
+
+
+def stamp(h) -> float:
+    return h.stamp.sec + 1e-9 * h.stamp.nanosec
+
+
+def read_bag(path: Path) -> dict:
+    ts = hopper_typestore()
+    wanted = {"/hop_events", "/hop_state", "/joint_states", "/robot_parameters"}
+    data = {k: [] for k in wanted}
+    try:
+        with Reader(path) as rd:
+            conns = [c for c in rd.connections if c.topic in wanted]
+            if not any(c.topic == "/hop_state" for c in conns):
+                raise BagError(
+                    f"{path}: no /hop_state in the bag (topics: "
+                    f"{sorted(c.topic for c in rd.connections)})"
+                )
+            for c, _t, raw in rd.messages(connections=conns):
+                data[c.topic].append(ts.deserialize_cdr(raw, c.msgtype))
+    except BagError:
+        raise
+    except Exception as e:
+        raise BagError(f"{path}: not a readable rosbag2 bag ({type(e).__name__}: {e})") from e
+    return data
+
+
+def per_hop(data: dict) -> list[dict]:
+    par = data["/robot_parameters"][-1] if data["/robot_parameters"] else None
+    hs = data["/hop_state"]
+    t = np.array([stamp(m.header) for m in hs])
+    u = np.array([m.actuator_force for m in hs])
+    yd = np.array([m.qd[1] for m in hs])
+    order = np.argsort(t, kind="stable")
+    t, u, yd = t[order], u[order], yd[order]
+    ev = sorted(data["/hop_events"], key=lambda m: stamp(m.header))
+    tds = [stamp(m.header) for m in ev if m.event == TOUCHDOWN]
+    rows = []
+    for m in ev:
+        if m.event != APEX or m.hop_index == 0:
+            continue
+        t_ap = stamp(m.header)
+        td = [x for x in tds if x < t_ap]
+        if not td:
+            continue
+        t_td = td[-1]
+        lo = [stamp(e.header) for e in ev if e.event == LIFTOFF and t_td < stamp(e.header) < t_ap]
+        prev = [stamp(e.header) for e in ev if e.event == APEX and stamp(e.header) < t_td]
+        t0 = prev[-1] if prev else t[0]
+        sel = (t >= t0) & (t <= t_ap)
+        row = {
+            "hop": m.hop_index,
+            "apex_time_s": t_ap,
+            "apex_height_m": m.state.q[0],
+            "apex_clearance_m": m.state.foot_height,
+            "touchdown_s": t_td,
+            "liftoff_s": lo[0] if lo else float("nan"),
+            "stance_s": (lo[0] - t_td) if lo else float("nan"),
+            "peak_force_N": float(np.abs(u[sel]).max()) if sel.any() else float("nan"),
+            "E_mech_J": float(np.trapezoid(np.abs(u[sel] * yd[sel]), t[sel])) if sel.any() else 0.0,
+        }
+        if par is not None and sel.any():
+            i = u[sel] / par.motor_k_force
+            v = par.motor_resistance * i + par.motor_k_emf * yd[sel]
+            row["E_elec_J"] = float(np.trapezoid(np.abs(i * v), t[sel]))
+        rows.append(row)
+    return rows
+
+
+def write_tables(rows, out: Path):
+    keys = list(rows[0]) if rows else ["hop"]
+    with open(out / "hops.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        lines.append("| " + " | ".join(f"{r.get(k, float('nan')):.4g}" for k in keys) + " |")
+    (out / "hops.md").write_text("\n".join(lines) + "\n")
+
+
+def plots(data, out: Path, trajectory: Path | None):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    hs = sorted(data["/hop_state"], key=lambda m: stamp(m.header))
+    t = np.array([stamp(m.header) for m in hs])
+    q = np.array([m.q for m in hs])
+    qd = np.array([m.qd for m in hs])
+    u = np.array([m.actuator_force for m in hs])
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(q[:, 0], qd[:, 0], lw=0.5, alpha=0.5, color="tab:blue", label="recorded hops")
+    if trajectory is not None:
+        from hopper_control.trajectory_file import load_trajectory
+        from hopper_description.model import HopperModel
+        from hopper_description.parameters import default_params
+
+        tf = load_trajectory(trajectory)
+        model = HopperModel(default_params(tf.model))
+        _t, x, _u, _d = tf.hop.dense(model)
+        ax.plot(x[:, 0], x[:, 3], color="k", lw=2, label="optimal")
+    ax.set(xlabel="$z_b$ [m]", ylabel=r"$\dot z_b$ [m/s]", title="phase portrait of $z_b$")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "phase_portrait.png", dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    axes[0].plot(t, u, lw=0.6)
+    axes[0].set_ylabel("motor force [N]")
+    axes[1].plot(t, 1e3 * q[:, 1], lw=0.6, label="y")
+    axes[1].plot(t, 1e3 * q[:, 2], lw=0.6, label=r"$\delta$")
+    axes[1].set(ylabel="deflection [mm]", xlabel="time [s]")
+    axes[1].legend()
+    fig.tight_layout()
+    fig.savefig(out / "force_deflection.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="analyze_bag", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bag", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--trajectory", type=Path, help="optimal trajectory to overlay")
+    a = ap.parse_args(argv)
+    try:
+        data = read_bag(a.bag)
+    except BagError as e:
+        print(f"analyze_bag: {e}", file=sys.stderr)
+        return 2
+    a.out.mkdir(parents=True, exist_ok=True)
+    rows = per_hop(data)
+    write_tables(rows, a.out)
+    plots(data, a.out, a.trajectory)
+    print(
+        f"analyze_bag: {len(rows)} hops; wrote {a.out}/hops.csv, hops.md, phase_portrait.png, "
+        f"force_deflection.png"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
