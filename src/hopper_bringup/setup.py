@@ -26,6 +26,8 @@ setup(
             "composed = hopper_bringup.composed:main",
             "record = hopper_bringup.recorder:main",
             "analyze_bag = hopper_bringup.analyze_bag:main",
+            "drop_test = hopper_bringup.drop_test:main",
+            "identify = hopper_bringup.identify:main",
         ],
     },
 )

@@ -8,7 +8,8 @@ Publishes:  actuator/command (hopper_msgs/ActuatorCommand, best effort; stamped 
 Parameters: trajectory_dir (files <model>_<clearance>.npz; a missing one is optimized and
   saved), clearance [m] (settable at run time: switches at the next apex), kp [N/m], kd
   [N s/m] (PD on y, settable), lock_pulse_force [N], lock_pulse_duration [s],
-  hop_state_timeout [s] (no hop_state for longer: motor disabled), control_period [s].
+  hop_state_timeout [s] (no hop_state for longer: motor disabled), control_period [s],
+  mode (playback | zero: zero current, for drop tests).
 """
 
 from __future__ import annotations
@@ -69,6 +70,13 @@ class ControllerNode(Node):
         lpd = declare(self, "lock_pulse_duration", 0.0, "lock pulse [s]", (0.0, 0.1))
         self.timeout = declare(self, "hop_state_timeout", 0.05, "safe stop after [s]", (1e-3, 5.0))
         period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
+        self.mode = declare(
+            self,
+            "mode",
+            "playback",
+            "playback | zero (zero current: drop tests)",
+            ["playback", "zero"],
+        )
         self.cfg = ControllerConfig(
             kp=kp, kd=kd, lock_pulse_force=lpf, lock_pulse_duration=lpd, period=period
         )
@@ -97,6 +105,8 @@ class ControllerNode(Node):
 
     def on_params(self, msg):
         self.model = HopperModel(params_from_msg(msg))
+        if self.mode == "zero":
+            return
         path = ensure_trajectory(self.dir, self.model, self.clearance, self.log)
         self.ctl = PlaybackController(load_trajectory(path, self.model.params), self.cfg)
         self.log(f"playing {path}")
@@ -125,6 +135,14 @@ class ControllerNode(Node):
                 self.counts["switches"] += 1
 
     def on_state(self, msg: HopState):
+        if self.mode == "zero":  # drop test: the motor holds zero current
+            self._last_state_wall = time.monotonic()
+            cmd = ActuatorCommand(
+                mode=ActuatorCommand.MODE_FORCE, force=0.0, source=ActuatorCommand.SOURCE_MANUAL
+            )
+            cmd.header.stamp = msg.header.stamp
+            self.pub.publish(cmd)
+            return
         if self.ctl is None:
             return
         self._last_state_wall = time.monotonic()
