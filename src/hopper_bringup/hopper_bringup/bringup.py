@@ -267,8 +267,9 @@ def main(argv=None) -> int:
     for c in {a.clearance, *switches.values()}:
         ensure_trajectory(a.trajectory_dir, model, c, lambda s: print(f"bringup: {s}"))
     cfg = node_params(a)
-    # Listeners the lockstep start waits for: estimator, the recorder, this bringup's watcher.
-    cfg["sim"]["min_subscribers"] = 1 + int(bool(a.record)) + int(not a.no_evaluate)
+    # Listeners the lockstep start waits for: joint_states the estimator and the recorder,
+    # ground_truth the recorder and this bringup's watcher.
+    cfg["sim"]["min_subscribers"] = 1 + int(bool(a.record))
     cfg["sim"]["min_truth_subscribers"] = int(bool(a.record)) + int(not a.no_evaluate)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs = {}
