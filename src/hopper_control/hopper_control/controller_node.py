@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -26,7 +26,14 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from hopper_description.model import HopperModel
 from hopper_description.ros_conversions import params_from_msg
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
-from hopper_sim.node_util import declare, qos_best_effort, qos_reliable, refuse, run_node
+from hopper_sim.node_util import (
+    declare,
+    publish_status,
+    qos_best_effort,
+    qos_reliable,
+    refuse,
+    run_node,
+)
 
 from .controller import SOURCE_SAFE, ControllerConfig, PlaybackController
 from .optimizer import solve_best
@@ -181,15 +188,12 @@ class ControllerNode(Node):
             pass
 
     def publish_diagnostics(self):
-        st = DiagnosticStatus(name=f"{self.get_name()}: controller", hardware_id="hopper")
-        st.level = DiagnosticStatus.WARN if self._safe or self.ctl is None else DiagnosticStatus.OK
-        st.message = "safe stop" if self._safe else ("playing" if self.ctl else "no trajectory")
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counts.items()]
+        values = dict(self.counts)
         if self.ctl is not None:
-            st.values.append(KeyValue(key="clearance", value=f"{self.ctl.traj.clearance:.3f}"))
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+            values["clearance"] = f"{self.ctl.traj.clearance:.3f}"
+        level = DiagnosticStatus.WARN if self._safe or self.ctl is None else DiagnosticStatus.OK
+        msg = "safe stop" if self._safe else ("playing" if self.ctl else "no trajectory")
+        publish_status(self, self.pub_diag, "controller", level, msg, values)
 
 
 def main(args=None):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -23,7 +23,14 @@ from sensor_msgs.msg import JointState
 from hopper_description.model import HopperModel
 from hopper_description.ros_conversions import params_from_msg
 from hopper_msgs.msg import HopEvent, HopperParameters, HopState
-from hopper_sim.node_util import declare, qos_best_effort, qos_reliable, run_node, stamp_to_float
+from hopper_sim.node_util import (
+    declare,
+    publish_status,
+    qos_best_effort,
+    qos_reliable,
+    run_node,
+    stamp_to_float,
+)
 
 from .estimator import EstimatorConfig, PhaseEstimator
 from .ros_conversions import hop_event_msg, hop_state_msg
@@ -98,18 +105,18 @@ class EstimatorNode(Node):
         self.pub_state.publish(state)
 
     def publish_diagnostics(self):
-        st = DiagnosticStatus(name=f"{self.get_name()}: phase estimator", hardware_id="hopper")
-        st.level = DiagnosticStatus.OK if self.est is not None else DiagnosticStatus.WARN
-        st.message = "estimating" if self.est is not None else "waiting for robot_parameters"
-        st.values = [
-            KeyValue(key="samples", value=str(self.count)),
-            KeyValue(key="events", value=str(self.events)),
-        ]
-        if self.est is not None:
-            st.values.append(KeyValue(key="domain", value=self.est.domain.label))
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+        ok = self.est is not None
+        values = {"samples": self.count, "events": self.events}
+        if ok:
+            values["domain"] = self.est.domain.label
+        publish_status(
+            self,
+            self.pub_diag,
+            "phase estimator",
+            DiagnosticStatus.OK if ok else DiagnosticStatus.WARN,
+            "estimating" if ok else "waiting for robot_parameters",
+            values,
+        )
 
 
 def main(args=None):

@@ -13,14 +13,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import declare, qos_best_effort, qos_reliable, run_node
+from hopper_sim.node_util import declare, publish_status, qos_best_effort, qos_reliable, run_node
 
 from .monitor import PoincareMonitor
 
@@ -98,23 +98,16 @@ class MonitorNode(Node):
 
     def publish_diagnostics(self):
         r = self.mon.last
-        st = DiagnosticStatus(name=f"{self.get_name()}: Poincare monitor", hardware_id="hopper")
         if r is None or not r.valid:
-            st.level, st.message = DiagnosticStatus.OK, "collecting apexes"
+            level, msg = DiagnosticStatus.OK, "collecting apexes"
         elif r.max_modulus >= 1.0:
-            st.level, st.message = DiagnosticStatus.ERROR, f"unstable: |lambda| {r.max_modulus:.3f}"
+            level, msg = DiagnosticStatus.ERROR, f"unstable: |lambda| {r.max_modulus:.3f}"
         elif r.max_modulus > self.warn:
-            st.level, st.message = DiagnosticStatus.WARN, f"near 1: |lambda| {r.max_modulus:.3f}"
+            level, msg = DiagnosticStatus.WARN, f"near 1: |lambda| {r.max_modulus:.3f}"
         else:
-            st.level, st.message = DiagnosticStatus.OK, f"stable: |lambda| {r.max_modulus:.3f}"
-        if r is not None:
-            st.values = [
-                KeyValue(key="hop", value=str(r.hop_index)),
-                KeyValue(key="apex_error_m", value=f"{r.apex_error:.4f}"),
-            ]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(arr)
+            level, msg = DiagnosticStatus.OK, f"stable: |lambda| {r.max_modulus:.3f}"
+        values = {} if r is None else {"hop": r.hop_index, "apex_error_m": f"{r.apex_error:.4f}"}
+        publish_status(self, self.pub_diag, "Poincare monitor", level, msg, values)
 
 
 def main(args=None):

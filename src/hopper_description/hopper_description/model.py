@@ -74,6 +74,13 @@ CONTACT_ROWS = {
 }
 
 
+# Names of the events of each contact: closing (a plastic impact) and opening (a release).
+EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
+EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP, "bottom_release": BOTTOM}
+IMPACT_OF = {c: k for k, c in EVENT_IMPACT.items()}
+RELEASE_OF = {c: k for k, c in EVENT_RELEASE.items()}
+
+
 def contacts_of(domain: Domain) -> tuple[str, ...]:
     """Active contacts of a domain, in the order of the rows of its Jacobian (eq. 6)."""
     return {

@@ -31,7 +31,11 @@ import scipy.linalg
 
 from hopper_description.model import (
     BOTTOM,
+    EVENT_IMPACT,
+    EVENT_RELEASE,
     GROUND,
+    IMPACT_OF,
+    RELEASE_OF,
     STOP,
     Domain,
     HopperModel,
@@ -44,11 +48,6 @@ IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
 CHUNK = 64  # grid steps propagated at once
 TAYLOR_TERMS = 20
 MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
-
-EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
-EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP, "bottom_release": BOTTOM}
-IMPACT_OF = {c: k for k, c in EVENT_IMPACT.items()}
-RELEASE_OF = {c: k for k, c in EVENT_RELEASE.items()}
 
 
 @dataclass

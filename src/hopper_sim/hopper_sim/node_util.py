@@ -44,6 +44,18 @@ def declare(node, name, default, description, allowed=None, read_only=True):
     return value
 
 
+def publish_status(node, pub, what: str, level, message: str, values: dict):
+    """One DiagnosticStatus named '<node>: <what>' on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    st = DiagnosticStatus(name=f"{node.get_name()}: {what}", hardware_id="hopper")
+    st.level, st.message = level, message
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    pub.publish(arr)
+
+
 def refuse(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
 

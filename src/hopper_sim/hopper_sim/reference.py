@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from hopper_description.model import (
     BOTTOM,
+    EVENT_RELEASE,
     GROUND,
     STOP,
     Domain,
@@ -20,9 +21,8 @@ from hopper_description.model import (
     contacts_of,
     domain_of,
 )
-
-IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
-RELEASE = {GROUND: "liftoff", STOP: "unlock", BOTTOM: "bottom_release"}
+from hopper_description.model import EVENT_IMPACT as IMPACT
+from hopper_description.model import RELEASE_OF as RELEASE
 
 
 def _events(model: HopperModel, domain: Domain, u: float, x):
@@ -108,7 +108,7 @@ def reference_simulate(model, x0, forces, period, t_end, rtol=1e-12, atol=1e-13)
                 else:
                     x[1] = model.params.y_stroke
             elif kind != "apex":
-                c = {v: k for k, v in RELEASE.items()}[kind]
+                c = EVENT_RELEASE[kind]
                 domain = domain_of(set(contacts_of(before)) - {c})
             skip_kind = kind
             skip_release = IMPACT.get(kind)
