@@ -146,3 +146,75 @@ def test_out_of_range_parameter_is_refused(ros_env, ros):
         assert set_target(0.25).successful
     finally:
         assert stop(mon) in (0, -2)
+
+
+def call(node, srv_type, name, req, timeout=15.0):
+    cli = node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), name
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+    assert fut.done(), name
+    return fut.result()
+
+
+def test_simulator_reset_and_perturb_services(ros_env, ros):
+    from hopper_msgs.srv import Perturb, ResetSimulation
+
+    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0", "min_truth_subscribers:=1")
+    try:
+        truth = []
+        ros.create_subscription(HopState, "ground_truth", truth.append, qos_best_effort(50))
+        r = call(
+            ros,
+            ResetSimulation,
+            "reset",
+            ResetSimulation.Request(apex_clearance=0.2, parameter_file=""),
+        )
+        assert r.success, r.message
+        assert spin_until(ros, lambda: truth and abs(truth[-1].foot_height - 0.2) < 1e-9)
+        bad = call(
+            ros,
+            ResetSimulation,
+            "reset",
+            ResetSimulation.Request(apex_clearance=5.0, parameter_file=""),
+        )
+        assert not bad.success and "apex_clearance" in bad.message
+        bad = call(
+            ros,
+            ResetSimulation,
+            "reset",
+            ResetSimulation.Request(apex_clearance=0.2, parameter_file="/nonexistent.yaml"),
+        )
+        assert not bad.success and "cannot read" in bad.message
+        ok = call(ros, Perturb, "perturb", Perturb.Request(dq=[0.01, 0.0, 0.0], dqd=[0.0] * 3))
+        assert ok.success
+        nan = call(ros, Perturb, "perturb", Perturb.Request(dq=[math.nan, 0.0, 0.0], dqd=[0.0] * 3))
+        assert not nan.success
+    finally:
+        assert stop(sim) in (0, -2)
+
+
+def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_path):
+    from hopper_msgs.srv import LoadTrajectory
+
+    ctl_exe = ROOT / "install/hopper_control/lib/hopper_control/controller_node"
+    traj = ROOT / "out/trajectories"
+    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=5")  # publishes parameters only
+    ctl = start(ctl_exe, ros_env, f"trajectory_dir:={tmp_path}")
+    try:
+        bad = tmp_path / "bad.npz"
+        bad.write_bytes(b"nope")
+        deadline = time.monotonic() + 60
+        r = None
+        while time.monotonic() < deadline:  # until the controller has its parameters
+            r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(bad)))
+            if "robot_parameters" not in r.message:
+                break
+            time.sleep(0.5)
+        assert not r.success and "not a readable" in r.message, r.message
+        good = sorted(tmp_path.glob("double_0.30.npz")) or sorted(traj.glob("double_0.30.npz"))
+        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(good[0])))
+        assert r.success and r.model == "double" and r.clearance == 0.3 and r.cost > 0, r.message
+    finally:
+        stop(ctl)
+        stop(sim)

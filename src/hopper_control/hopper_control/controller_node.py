@@ -10,6 +10,7 @@ Parameters: trajectory_dir (files <model>_<clearance>.npz; a missing one is opti
   [N s/m] (PD on y, settable), lock_pulse_force [N], lock_pulse_duration [s],
   hop_state_timeout [s] (no hop_state for longer: motor disabled), control_period [s],
   mode (playback | zero: zero current, for drop tests).
+Services:   load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from hopper_description.model import HopperModel
 from hopper_description.ros_conversions import params_from_msg
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
+from hopper_msgs.srv import LoadTrajectory
 from hopper_sim.node_util import (
     declare,
     publish_status,
@@ -104,6 +106,7 @@ class ControllerNode(Node):
         self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.create_service(LoadTrajectory, "load_trajectory", self.on_load_trajectory)
         self.create_timer(0.01, self.check_timeout)
         self.create_timer(1.0, self.publish_diagnostics)
 
@@ -133,6 +136,22 @@ class ControllerNode(Node):
             elif p.name in ("kp", "kd"):
                 setattr(self.cfg, p.name, float(p.value))
         return SetParametersResult(successful=True)
+
+    def on_load_trajectory(self, req, resp):
+        """Load a trajectory file (checked against robot_parameters); it plays from the next
+        apex."""
+        if self.model is None or self.ctl is None:
+            resp.success, resp.message = False, "no robot_parameters yet"
+            return resp
+        try:
+            tf = load_trajectory(req.path, self.model.params)
+        except Exception as e:
+            resp.success, resp.message = False, str(e)
+            return resp
+        self.ctl.switch_at_next_apex(tf)
+        resp.success, resp.message = True, f"{req.path} plays from the next apex"
+        resp.model, resp.clearance, resp.cost = tf.model, tf.clearance, tf.cost
+        return resp
 
     def on_event(self, msg: HopEvent):
         if msg.event == HopEvent.APEX and self.ctl is not None:
