@@ -75,8 +75,8 @@ def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
     pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14", "--pd")
     assert_ok(pd)
     errors = [abs(h - 0.3) for _hop, h in true_apexes(pd, after=5)]
-    assert max(errors) <= 0.03, errors  # holds the height (2-2.5 cm below: sampled 1 kHz PD)
-    assert max(errors) - min(errors) <= 0.01, errors  # and steadily
+    assert max(errors) <= 0.03, errors  # holds the height (1.5-2.5 cm below: sampled 1 kHz PD)
+    assert max(errors[-4:]) - min(errors[-4:]) <= 0.006, errors  # and steadily
 
 
 def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_dir, tmp_path):

@@ -42,10 +42,11 @@ class FitResult:
     success: bool
 
 
-def simulate_drop(model: HopperModel, z0: float, t: np.ndarray) -> np.ndarray:
-    """Positions at times t of a zero-force drop from rest at body height z0."""
+def simulate_drop(model: HopperModel, z0: float, t: np.ndarray, lag: float = 0.0) -> np.ndarray:
+    """Positions at times t of a zero-force drop released from rest at body height z0 at time
+    -lag (t = 0 is the first sample)."""
     x0 = np.array([z0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    sim = HybridSimulator(model, x0)
+    sim = HybridSimulator(model, x0, t0=-float(lag))
     dt = float(np.median(np.diff(t)))
     tr = sim.run(ZeroOrderHold([], dt), t_end=float(t[-1]) + 1e-9)
     # Samples at the grid points (the last record at each time: after any event there).
@@ -62,27 +63,33 @@ def fit_drops(
     masks = [np.isfinite(d.pos) for d in drops]
     std = np.array([2e-5, 2e-6, 2e-5])  # weights: the sensors' noise scale
 
+    nf, nd = len(fitted), len(drops)
+
     def unpack(th):
-        vals = {
-            n: s * float(np.exp(v))
-            for n, s, v in zip(fitted, scale, th[: len(fitted)], strict=True)
-        }
-        return vals, th[len(fitted) :]
+        vals = {n: s * float(np.exp(v)) for n, s, v in zip(fitted, scale, th[:nf], strict=True)}
+        return vals, th[nf : nf + nd], th[nf + nd :]
 
     def residuals(th):
-        vals, z0s = unpack(th)
+        vals, z0s, lags = unpack(th)
         model = HopperModel(nominal.replace(**vals))
         out = []
-        for d, m, z0 in zip(drops, masks, z0s, strict=True):
-            q = simulate_drop(model, z0, d.t)
+        for d, m, z0, lag in zip(drops, masks, z0s, lags, strict=True):
+            q = simulate_drop(model, z0, d.t, lag)
             r = (q - np.nan_to_num(d.pos)) / std
             out.append(r[m])
         return np.concatenate(out)
 
+    # Per drop: the start height and the time from release to the first sample (a recording
+    # may miss the first samples), both nuisance parameters of the fit.
     z0s = [float(d.pos[0, 0]) for d in drops]
-    th0 = np.concatenate([np.zeros(len(fitted)), z0s])
-    sol = least_squares(residuals, th0, x_scale="jac", diff_step=1e-6, max_nfev=200)
-    vals, _ = unpack(sol.x)
+    th0 = np.concatenate([np.zeros(nf), z0s, np.full(nd, 1e-4)])
+    # Bounds: each value within a factor 5 of its start, the release at most 0.2 s early.
+    lo = np.concatenate([np.full(nf, -np.log(5.0)), np.full(nd, -np.inf), np.zeros(nd)])
+    hi = np.concatenate([np.full(nf, np.log(5.0)), np.full(nd, np.inf), np.full(nd, 0.2)])
+    sol = least_squares(
+        residuals, th0, x_scale="jac", diff_step=1e-6, max_nfev=300, bounds=(lo, hi)
+    )
+    vals, _, _ = unpack(sol.x)
     # Covariance of theta from J^T J scaled by the residual variance; delta method to values.
     J = sol.jac
     dof = max(1, len(sol.fun) - len(sol.x))
@@ -94,8 +101,11 @@ def fit_drops(
     ci = {n: 1.96 * vals[n] * float(np.sqrt(max(cov[i, i], 0.0))) for i, n in enumerate(fitted)}
     params = nominal.replace(**vals)
     model = HopperModel(params)
-    _, z0_fit = unpack(sol.x)
-    sims = [simulate_drop(model, z0, d.t) for d, z0 in zip(drops, z0_fit, strict=True)]
+    _, z0_fit, lag_fit = unpack(sol.x)
+    sims = [
+        simulate_drop(model, z0, d.t, lag)
+        for d, z0, lag in zip(drops, z0_fit, lag_fit, strict=True)
+    ]
     res = [
         np.where(m, s - np.nan_to_num(d.pos), np.nan)
         for s, d, m in zip(sims, drops, masks, strict=True)

@@ -118,3 +118,13 @@ def test_message_fields_equal_the_table():
     msg = pytest.importorskip("hopper_msgs.msg")
     fields = set(msg.HopperParameters.get_fields_and_field_types())
     assert fields - {"model", "parameter_hash", "source"} == set(NAMES)
+
+
+def test_params_command(tmp_path, capsys):
+    from hopper_description.cli import main
+
+    assert main(["table"]) == 0 and "`k_s`" in capsys.readouterr().out
+    assert main(["check", str(config_dir() / "single_spring.yaml")]) == 0
+    bad = _write(tmp_path, {**_base(), "m_foot": float("nan")})
+    assert main(["check", str(bad)]) == 2
+    assert "m_foot" in capsys.readouterr().err

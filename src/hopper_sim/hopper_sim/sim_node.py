@@ -76,6 +76,7 @@ class SimulatorNode(Node):
         self.min_js = declare(self, "min_subscribers", 1, "joint_states listeners", (0, 100))
         self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
         self._started = False
+        self._ready_since = None
         try:
             self.params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
         except ParameterError as e:
@@ -168,8 +169,12 @@ class SimulatorNode(Node):
         if not self._started:
             n_js = self.pub_js.get_subscription_count()
             if n_js >= self.min_js and self.pub_gt.get_subscription_count() >= self.min_gt:
-                self._started = True
-                self.publish_state()
+                # Matched on our side is not yet ready on theirs: give discovery 0.3 s more.
+                if self._ready_since is None:
+                    self._ready_since = time.monotonic()
+                elif time.monotonic() - self._ready_since > 0.3:
+                    self._started = True
+                    self.publish_state()
             return
         if time.monotonic() - self._last_pub_wall > self.resend:
             self.counters["resent"] += 1

@@ -1,0 +1,43 @@
+"""``params``: print the parameter table, or validate a parameter file.
+
+params table                 # Markdown table: name, unit, default, min, max, description
+params check my_robot.yaml   # exit 0 if valid, else the error (field, value, range), exit 2
+params show double           # the shipped set, with its hash
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .parameters import ParameterError, default_params, load_params, table_markdown
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="params", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("table")
+    c = sub.add_parser("check")
+    c.add_argument("file")
+    s = sub.add_parser("show")
+    s.add_argument("model", choices=("double", "single"))
+    a = ap.parse_args(argv)
+    if a.cmd == "table":
+        print(table_markdown())
+        return 0
+    try:
+        p = load_params(a.file) if a.cmd == "check" else default_params(a.model)
+    except ParameterError as e:
+        print(f"params: {e}", file=sys.stderr)
+        return 2
+    if a.cmd == "check":
+        print(f"params: {a.file} is valid ({p.model}, hash {p.hash})")
+    else:
+        for k, v in p.as_dict().items():
+            print(f"{k}: {v}")
+        print(f"# hash {p.hash}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
