@@ -91,13 +91,13 @@ def fit_drops(
     )
     vals, _, _ = unpack(sol.x)
     # Covariance of theta from J^T J scaled by the residual variance; delta method to values.
-    J = sol.jac
-    dof = max(1, len(sol.fun) - len(sol.x))
+    # Parameters held at a bound (a release time of 0) are fixed: leave them out.
+    free = np.flatnonzero(sol.active_mask == 0)
+    J = sol.jac[:, free]
+    dof = max(1, len(sol.fun) - len(free))
     s2 = float(sol.fun @ sol.fun) / dof
-    try:
-        cov = np.linalg.inv(J.T @ J) * s2
-    except np.linalg.LinAlgError:
-        cov = np.full((len(sol.x), len(sol.x)), np.nan)
+    cov = np.full((len(sol.x), len(sol.x)), np.nan)
+    cov[np.ix_(free, free)] = np.linalg.pinv(J.T @ J) * s2
     ci = {n: 1.96 * vals[n] * float(np.sqrt(max(cov[i, i], 0.0))) for i, n in enumerate(fitted)}
     params = nominal.replace(**vals)
     model = HopperModel(params)
