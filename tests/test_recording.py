@@ -69,7 +69,11 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     assert np.all(np.diff(k) >= 0), "out of order"
     assert unique[-1] * 1e-3 >= SIM_SECONDS
     assert {round(v * 1e-3, 6) for v in unique} <= gt_stamps | {round(unique[-1] * 1e-3, 6)}
-    assert sorted(set(apex_hops)) == [h["hop"] for h in s["hops"]][: len(set(apex_hops))]
+    # The apexes in the bag are the bringup's (hop 0, the starting apex, may or may not be seen
+    # by the bringup, which joins the graph a moment later).
+    bag_hops = sorted(h for h in set(apex_hops) if h > 0)
+    run_hops = [h["hop"] for h in s["hops"] if h["hop"] > 0]
+    assert bag_hops[: len(run_hops)] == run_hops and len(bag_hops) >= hops
     assert per_topic["/robot_parameters"] == 1 and per_topic["/poincare"] >= hops - 2
 
     # rosbags reads it back with the registered custom types.
