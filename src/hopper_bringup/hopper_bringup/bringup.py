@@ -28,13 +28,12 @@ import rclpy
 from rcl_interfaces.msg import Parameter as ParamMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hopper_control.controller_node import ensure_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import qos_best_effort, qos_reliable, stamp_to_float
+from hopper_sim.node_util import qos_best_effort, qos_latched, qos_reliable, stamp_to_float
 
 NODES = {  # process name: (package, executable)
     "sim": ("hopper_sim", "sim_node"),
@@ -104,11 +103,7 @@ class Watcher:
         self.est_touchdowns: list[float] = []
         self._prev_true_domain = None
         self._true_apex: dict[int, float] = {}
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = qos_latched()
         node.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable(200))
         node.create_subscription(PoincareReport, "poincare", self.on_report, latched)
         if evaluate:  # compare the estimator with ground truth (costs two 1 kHz streams)

@@ -22,7 +22,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hopper_description.model import HopperModel
 from hopper_description.ros_conversions import params_from_msg
@@ -32,6 +31,7 @@ from hopper_sim.node_util import (
     declare,
     publish_status,
     qos_best_effort,
+    qos_latched,
     qos_reliable,
     refuse,
     run_node,
@@ -95,11 +95,7 @@ class ControllerNode(Node):
         self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
         self._last_state_wall = None
         self._safe = False
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())

@@ -17,7 +17,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from hopper_description.model import HopperModel
@@ -27,6 +26,7 @@ from hopper_sim.node_util import (
     declare,
     publish_status,
     qos_best_effort,
+    qos_latched,
     qos_reliable,
     run_node,
     stamp_to_float,
@@ -54,11 +54,7 @@ class EstimatorNode(Node):
         self.model: HopperModel | None = None
         self.count = 0
         self.events = 0
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
         self.pub_state = self.create_publisher(HopState, "hop_state", qos_best_effort())

@@ -17,10 +17,16 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import declare, publish_status, qos_best_effort, qos_reliable, run_node
+from hopper_sim.node_util import (
+    declare,
+    publish_status,
+    qos_best_effort,
+    qos_latched,
+    qos_reliable,
+    run_node,
+)
 
 from .monitor import PoincareMonitor
 
@@ -46,11 +52,7 @@ class MonitorNode(Node):
         if bad or not self.names:
             raise ValueError(f"parameter 'section': {bad or section!r} not in {sorted(INDEX)}")
         self.mon = PoincareMonitor(target, window=window, min_spread=spread)
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = qos_latched()
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())

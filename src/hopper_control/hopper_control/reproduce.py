@@ -172,27 +172,25 @@ def figures(out: Path, models, hops):
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(t, x[:, 0], label="$z_b$")
         ax.axhline(m.params.l_leg, ls="--", color="gray", label="ground contact threshold")
-        ax.set(
+        _finish(
+            fig,
+            ax,
+            out / "fig4a_body_height.png",
             xlabel="time from apex [s]",
             ylabel="body height [m]",
             title="Fig. 4a: optimal body height, double spring, 0.3 m",
         )
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "fig4a_body_height.png", dpi=110)
-        plt.close(fig)
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(t, 1e3 * x[:, 1], label="$y$ (parallel)")
         ax.plot(t, 1e3 * x[:, 2], label=r"$\delta$ (series)")
-        ax.set(
+        _finish(
+            fig,
+            ax,
+            out / "fig4c_deflections.png",
             xlabel="time from apex [s]",
             ylabel="deflection [mm]",
             title="Fig. 4c: spring deflections, double spring, 0.3 m",
         )
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "fig4c_deflections.png", dpi=110)
-        plt.close(fig)
     if "double" in hops:
         m = models["double"]
         fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -200,30 +198,39 @@ def figures(out: Path, models, hops):
             k = hop.touchdown_phase
             p = hop.phases[k]
             ax.plot(1e3 * p.t, p.u, label=f"{h:.1f} m")
-        ax.set(
+        _finish(
+            fig,
+            ax,
+            out / "fig4b_forces_all_clearances.png",
             xlabel="time in D3 [ms]",
             ylabel="force [N]",
             title="Fig. 4b: optimal force in D3 for five clearances (double)",
         )
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "fig4b_forces_all_clearances.png", dpi=110)
-        plt.close(fig)
     if all(n in hops and 0.3 in hops[n] for n in ("double", "single")):
         fig, ax = plt.subplots(figsize=(7, 3.5))
         for n in ("single", "double"):
             tau, u, *_ = hops[n][0.3].playback_profile(models[n])
             sel = tau < 0.12
             ax.plot(1e3 * tau[sel], u[sel], label=f"{n} spring")
-        ax.set(
+        _finish(
+            fig,
+            ax,
+            out / "fig4d_force_comparison.png",
             xlabel="time since touchdown [ms]",
             ylabel="force [N]",
             title="Fig. 4d: optimal force, single vs double, 0.3 m",
         )
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "fig4d_force_comparison.png", dpi=110)
-        plt.close(fig)
+
+
+def _finish(fig, ax, path: Path, **labels):
+    """Label, legend, lay out, save and close one report figure."""
+    import matplotlib.pyplot as plt
+
+    ax.set(**labels)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def report_md(r: dict) -> str:

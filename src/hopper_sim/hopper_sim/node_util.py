@@ -14,7 +14,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 
 def declare(node, name, default, description, allowed=None, read_only=True):
@@ -69,6 +69,13 @@ def qos_best_effort(depth: int = 1) -> QoSProfile:
 def qos_reliable(depth: int = 50) -> QoSProfile:
     return QoSProfile(
         depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+    )
+
+
+def qos_latched() -> QoSProfile:
+    """Reliable + transient local, depth 1: parameters and reports a late joiner still gets."""
+    return QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
     )
 
 

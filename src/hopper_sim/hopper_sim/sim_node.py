@@ -33,7 +33,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -43,7 +42,7 @@ from hopper_description.ros_conversions import params_to_msg
 from hopper_msgs.msg import ActuatorCommand, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
 from hopper_sim.hybrid import HybridSimulator, apex_state
-from hopper_sim.node_util import declare, qos_best_effort, run_node, time_msg
+from hopper_sim.node_util import declare, qos_best_effort, qos_latched, run_node, time_msg
 from hopper_sim.sensors import SENSOR_SETS, SensorConfig, SensorModel
 
 JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
@@ -101,11 +100,7 @@ class SimulatorNode(Node):
         self.k = 0
         self._pending_perturb = None
         self._apexes = 0
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = qos_latched()
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_best_effort())
         self.pub_gt = self.create_publisher(HopState, "ground_truth", qos_best_effort())
         self.pub_par = self.create_publisher(
