@@ -73,7 +73,9 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     # by the bringup, which joins the graph a moment later).
     bag_hops = sorted(h for h in set(apex_hops) if h > 0)
     run_hops = [h["hop"] for h in s["hops"] if h["hop"] > 0]
-    assert bag_hops[: len(run_hops)] == run_hops and len(bag_hops) >= hops
+    assert bag_hops == list(range(1, len(bag_hops) + 1)) and len(bag_hops) >= hops
+    first = bag_hops.index(run_hops[0])
+    assert run_hops == bag_hops[first : first + len(run_hops)]
     assert per_topic["/robot_parameters"] == 1 and per_topic["/poincare"] >= hops - 2
 
     # rosbags reads it back with the registered custom types.

@@ -267,6 +267,12 @@ def main(argv=None) -> int:
     cfg["sim"]["min_subscribers"] = 1 + int(bool(a.record))
     cfg["sim"]["min_truth_subscribers"] = int(bool(a.record)) + int(not a.no_evaluate)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # The watcher subscribes before any node starts: the simulator does not wait for it, and in
+    # lockstep the first apex can come within a second of the start.
+    rclpy.init()
+    node = rclpy.create_node("hopper_bringup")
+    w = Watcher(node, a.clearance, evaluate=not a.no_evaluate)
+    w.switches = switches
     procs = {}
     recorder = None
     if a.record:  # started before the graph, so that the first messages are kept
@@ -296,10 +302,6 @@ def main(argv=None) -> int:
     else:
         for name, (pkg, exe) in NODES.items():
             procs[name] = subprocess.Popen([*executable(pkg, exe), *ros_args(cfg[name])], env=env)
-    rclpy.init()
-    node = rclpy.create_node("hopper_bringup")
-    w = Watcher(node, a.clearance, evaluate=not a.no_evaluate)
-    w.switches = switches
     t0 = time.monotonic()
     ok = True
     done_switch = set()

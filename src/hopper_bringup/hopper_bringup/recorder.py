@@ -81,9 +81,7 @@ class Recorder:
             qos = QoSProfile(
                 depth=1 if latched else 5000,
                 history=HistoryPolicy.KEEP_LAST,
-                reliability=ReliabilityPolicy.RELIABLE
-                if latched
-                else ReliabilityPolicy.BEST_EFFORT,
+                reliability=ReliabilityPolicy.RELIABLE,  # the streams offer reliable (qos_stream)
                 durability=DurabilityPolicy.TRANSIENT_LOCAL
                 if latched
                 else DurabilityPolicy.VOLATILE,

@@ -3,7 +3,7 @@ touchdown, the same node for the simulator and the hardware bridge.
 
 Subscribes: hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_msgs/HopEvent,
   reliable: the apex switches a pending target), robot_parameters (transient local).
-Publishes:  actuator/command (hopper_msgs/ActuatorCommand, best effort; stamped with the
+Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped with the
   hop_state it answers), /diagnostics.
 Parameters: trajectory_dir (files <model>_<clearance>.npz; a missing one is optimized and
   saved), clearance [m] (settable at run time: switches at the next apex), kp [N/m], kd
@@ -33,6 +33,7 @@ from hopper_sim.node_util import (
     qos_best_effort,
     qos_latched,
     qos_reliable,
+    qos_stream,
     refuse,
     run_node,
 )
@@ -99,7 +100,7 @@ class ControllerNode(Node):
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
-        self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+        self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_service(LoadTrajectory, "load_trajectory", self.on_load_trajectory)

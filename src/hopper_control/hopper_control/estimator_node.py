@@ -2,7 +2,7 @@
 
 Subscribes: joint_states (sensor_msgs/JointState, best effort), robot_parameters
   (hopper_msgs/HopperParameters, transient local: the model is built from it).
-Publishes:  hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_msgs/HopEvent,
+Publishes:  hop_state (hopper_msgs/HopState, qos_stream), hop_events (hopper_msgs/HopEvent,
   reliable), /diagnostics.
 Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std_scale,
   vel_std_scale (multipliers of the default measurement noise). The measured subset is taken
@@ -28,6 +28,7 @@ from hopper_sim.node_util import (
     qos_best_effort,
     qos_latched,
     qos_reliable,
+    qos_stream,
     run_node,
     stamp_to_float,
 )
@@ -57,7 +58,7 @@ class EstimatorNode(Node):
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
-        self.pub_state = self.create_publisher(HopState, "hop_state", qos_best_effort())
+        self.pub_state = self.create_publisher(HopState, "hop_state", qos_stream())
         self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_reliable())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics)

@@ -66,6 +66,17 @@ def qos_best_effort(depth: int = 1) -> QoSProfile:
     )
 
 
+def qos_stream() -> QoSProfile:
+    """Publisher profile of the 1 kHz streams: offered reliable, keep-last 1000.
+
+    Control-loop subscribers ask for best effort (never wait for a resend); a recorder asks for
+    reliable and so keeps every sample through a scheduling hiccup of up to a second.
+    """
+    return QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST
+    )
+
+
 def qos_reliable(depth: int = 50) -> QoSProfile:
     return QoSProfile(
         depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST

@@ -3,8 +3,9 @@
 Publishes (relative names):
   joint_states      sensor_msgs/JointState  body_height, mover_deflection, spring_deflection;
                     position [m], velocity [m/s] (NaN where the sensor set measures nothing),
-                    effort [N] (the motor force applied on the mover joint). Best effort.
-  ground_truth      hopper_msgs/HopState    true state and domain. Best effort.
+                    effort [N] (the motor force applied on the mover joint).
+                    qos_stream (offered reliable, keep-last 1000).
+  ground_truth      hopper_msgs/HopState    true state and domain. qos_stream.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
   /clock            rosgraph_msgs/Clock     lockstep mode only.
   /diagnostics      diagnostic_msgs/DiagnosticArray  command counters, mode, sim time.
@@ -42,7 +43,14 @@ from hopper_description.ros_conversions import params_to_msg
 from hopper_msgs.msg import ActuatorCommand, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
 from hopper_sim.hybrid import HybridSimulator, apex_state
-from hopper_sim.node_util import declare, qos_best_effort, qos_latched, run_node, time_msg
+from hopper_sim.node_util import (
+    declare,
+    qos_best_effort,
+    qos_latched,
+    qos_stream,
+    run_node,
+    time_msg,
+)
 from hopper_sim.sensors import SENSOR_SETS, SensorConfig, SensorModel
 
 JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
@@ -101,8 +109,8 @@ class SimulatorNode(Node):
         self._pending_perturb = None
         self._apexes = 0
         latched = qos_latched()
-        self.pub_js = self.create_publisher(JointState, "joint_states", qos_best_effort())
-        self.pub_gt = self.create_publisher(HopState, "ground_truth", qos_best_effort())
+        self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
+        self.pub_gt = self.create_publisher(HopState, "ground_truth", qos_stream())
         self.pub_par = self.create_publisher(
             type(params_to_msg(self.params)), "robot_parameters", latched
         )
