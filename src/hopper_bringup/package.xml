@@ -12,6 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>hopper_msgs</exec_depend>
   <exec_depend>hopper_description</exec_depend>
   <exec_depend>hopper_sim</exec_depend>

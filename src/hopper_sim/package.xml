@@ -13,6 +13,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>hopper_msgs</exec_depend>
   <exec_depend>hopper_description</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -27,6 +27,8 @@ setup(
         "console_scripts": [
             "sim_node = hopper_sim.sim_node:main",
             "simulate = hopper_sim.simulate_cli:main",
+            "bridge_node = hopper_sim.bridge_node:main",
+            "hardware_emulator = hopper_sim.emulator:main",
         ],
     },
 )

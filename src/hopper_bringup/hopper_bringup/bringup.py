@@ -2,6 +2,7 @@
 
     bringup --model double --clearance 0.3 --hops 20 --mode lockstep [--pd] [--composed]
             [--json PATH] [--switch HOP:CLEARANCE] [--sensor-set no_spring]
+    bringup --backend hardware [--board-host 192.168.1.20] [--emulator-args "--loss 0.01"]
 
 Each node (simulator, phase estimator, controller, Poincare monitor) runs as its own process
 with its parameters (or all in one process with one executor with ``--composed``). The
@@ -10,6 +11,11 @@ watches hop_events, poincare, hop_state and ground_truth: it prints a per-hop su
 apex clearance from ground truth, estimated apex), the estimator's accuracy against ground
 truth and the monitor's last report, writes both as JSON with ``--json``, and exits non-zero if
 any node failed or the hops did not complete in time.
+
+``--backend hardware`` replaces the simulator node by the hardware bridge (a lifecycle node the
+bringup configures and activates) and, unless ``--board-host`` names a real robot, starts the
+hardware emulator as the board; the estimator, controller and monitor are unchanged, in real
+time. The true apexes then come from the emulator's log.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import time
 from pathlib import Path
 
 import rclpy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import Parameter as ParamMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -41,6 +49,7 @@ NODES = {  # process name: (package, executable)
     "controller": ("hopper_control", "controller_node"),
     "monitor": ("hopper_control", "monitor_node"),
 }
+BRIDGE = ("hopper_sim", "bridge_node")
 
 
 def executable(pkg: str, exe: str) -> list[str]:
@@ -53,7 +62,11 @@ def executable(pkg: str, exe: str) -> list[str]:
             return [str(path)]
     except Exception:
         pass
-    module = {"sim_node": "hopper_sim.sim_node"}.get(exe, f"hopper_control.{exe}")
+    module = {
+        "sim_node": "hopper_sim.sim_node",
+        "bridge_node": "hopper_sim.bridge_node",
+        "hardware_emulator": "hopper_sim.emulator",
+    }.get(exe, f"hopper_control.{exe}")
     return [sys.executable, "-m", module]
 
 
@@ -74,13 +87,25 @@ def node_params(a) -> dict[str, dict]:
         "sensor_set": a.sensor_set,
         "seed": a.seed,
         "perturb_every": a.perturb_every,
+        "control_period": a.control_period,
     }
     if a.params:
         sim["parameter_file"] = str(a.params)
     ctl = {"trajectory_dir": str(a.trajectory_dir), "clearance": a.clearance}
+    if a.actuation_delay:
+        ctl["actuation_delay"] = a.actuation_delay
     if a.pd:
         ctl.update(kp=a.kp, kd=a.kd)
-    common = {"use_sim_time": a.mode == "lockstep"}
+    common = {"use_sim_time": a.mode == "lockstep", "control_period": a.control_period}
+    if a.backend == "hardware":
+        sim = {
+            "model": a.model,
+            "peer_host": a.board_host or "127.0.0.1",
+            "peer_port": a.board_port,
+            "local_port": a.bridge_port,
+        }
+        if a.params:
+            sim["params_file"] = str(a.params)
     return {
         "sim": sim,
         "estimator": dict(common),
@@ -217,6 +242,16 @@ def set_param(node, target_node: str, name: str, value: float) -> bool:
     return bool(fut.done() and fut.result() and all(r.successful for r in fut.result().results))
 
 
+def change_state(node, target_node: str, transition: int) -> bool:
+    """Drive a lifecycle node (the bringup is the bridge's lifecycle manager)."""
+    cli = node.create_client(ChangeState, f"/{target_node}/change_state")
+    if not cli.wait_for_service(timeout_sec=10.0):
+        return False
+    fut = cli.call_async(ChangeState.Request(transition=Transition(id=transition)))
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+    return bool(fut.done() and fut.result() and fut.result().success)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", choices=("double", "single"), default="double")
@@ -225,12 +260,28 @@ def main(argv=None) -> int:
     ap.add_argument("--initial-clearance", type=float, help="initial apex [m] (default: target)")
     ap.add_argument("--hops", type=int, default=20)
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--backend", choices=("sim",), default="sim")
+    ap.add_argument(
+        "--backend",
+        choices=("sim", "hardware"),
+        default="sim",
+        help="simulator node, or the hardware bridge (real time) to a board or its emulator",
+    )
+    ap.add_argument("--board-host", help="the robot board's address (default: start the emulator)")
+    ap.add_argument("--board-port", type=int, default=27000)
+    ap.add_argument("--bridge-port", type=int, default=27001)
+    ap.add_argument("--emulator-args", default="", help="extra hardware_emulator options")
     ap.add_argument("--pd", action="store_true", help="PD on y (kp, kd)")
     ap.add_argument("--kp", type=float, default=1000.0)
     ap.add_argument("--kd", type=float, default=60.0)
     ap.add_argument("--sensor-set", default="full", choices=("full", "no_spring", "positions"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--control-period", type=float, default=1e-3, help="[s], all nodes")
+    ap.add_argument(
+        "--actuation-delay",
+        type=float,
+        default=0.0,
+        help="controller lead [s] for the sample-to-actuation delay of a real-time graph",
+    )
     ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
     ap.add_argument(
         "--switch",
@@ -253,6 +304,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.initial_clearance is None:
         a.initial_clearance = a.clearance
+    hardware = a.backend == "hardware"
+    if hardware:
+        a.mode = "realtime"  # a robot has no lockstep
+        a.no_evaluate = True  # and no ground truth topic
     switches = {}
     for s in a.switch:
         h, c = s.split(":")
@@ -264,8 +319,9 @@ def main(argv=None) -> int:
     cfg = node_params(a)
     # Listeners the lockstep start waits for: joint_states the estimator and the recorder,
     # ground_truth the recorder and this bringup's watcher.
-    cfg["sim"]["min_subscribers"] = 1 + int(bool(a.record))
-    cfg["sim"]["min_truth_subscribers"] = int(bool(a.record)) + int(not a.no_evaluate)
+    if not hardware:
+        cfg["sim"]["min_subscribers"] = 1 + int(bool(a.record))
+        cfg["sim"]["min_truth_subscribers"] = int(bool(a.record)) + int(not a.no_evaluate)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     # The watcher subscribes before any node starts: the simulator does not wait for it, and in
     # lockstep the first apex can come within a second of the start.
@@ -273,8 +329,40 @@ def main(argv=None) -> int:
     node = rclpy.create_node("hopper_bringup")
     w = Watcher(node, a.clearance, evaluate=not a.no_evaluate)
     w.switches = switches
+    estimates = []
+    if hardware:  # activate the bridge only once the estimator is publishing
+        waiting = node.create_subscription(
+            HopState, "hop_state", lambda m: estimates.append(1), qos_best_effort(10)
+        )
     procs = {}
     recorder = None
+    truth_log = None
+    if hardware and not a.board_host:
+        truth_log = Path(a.json or "out/bringup.json").with_suffix(".emulator.jsonl")
+        truth_log.parent.mkdir(parents=True, exist_ok=True)
+        procs["emulator"] = subprocess.Popen(
+            [
+                *executable("hopper_sim", "hardware_emulator"),
+                "--model",
+                a.model,
+                "--port",
+                str(a.board_port),
+                "--bridge-port",
+                str(a.bridge_port),
+                "--clearance",
+                str(a.initial_clearance),
+                "--seed",
+                str(a.seed),
+                "--period",
+                str(a.control_period),
+                "--hold-until-enabled",
+                "--truth-log",
+                str(truth_log),
+                *([] if not a.params else ["--params", str(a.params)]),
+                *a.emulator_args.split(),
+            ],
+            env=env,
+        )
     if a.record:  # started before the graph, so that the first messages are kept
         recorder = subprocess.Popen(
             [
@@ -296,12 +384,33 @@ def main(argv=None) -> int:
             return 1
         time.sleep(1.0)  # discovery of the recorder's subscriptions
     if a.composed:
-        procs["composed"] = subprocess.Popen(
-            [*executable("hopper_bringup", "composed"), "--config", json.dumps(cfg)], env=env
+        procs["sim"] = subprocess.Popen(
+            [
+                *executable("hopper_bringup", "composed"),
+                "--config",
+                json.dumps(cfg),
+                "--backend",
+                a.backend,
+            ],
+            env=env,
         )
     else:
         for name, (pkg, exe) in NODES.items():
+            if hardware and name == "sim":
+                pkg, exe = BRIDGE
             procs[name] = subprocess.Popen([*executable(pkg, exe), *ros_args(cfg[name])], env=env)
+    if hardware:
+        ok_cfg = change_state(node, "hopper_bridge", Transition.TRANSITION_CONFIGURE)
+        t_wait = time.monotonic()
+        while not estimates and time.monotonic() - t_wait < 30.0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        time.sleep(0.5)  # the controller's first hop_state too
+        ok_act = ok_cfg and change_state(node, "hopper_bridge", Transition.TRANSITION_ACTIVATE)
+        node.destroy_subscription(waiting)
+        up = bool(estimates)
+        print(f"bringup: bridge configured {ok_cfg}, estimator up {up}, active {ok_act}")
+        if not ok_act:
+            a.timeout = 0.0  # fall through to the shutdown below, reported as failed
     t0 = time.monotonic()
     ok = True
     done_switch = set()
@@ -328,9 +437,21 @@ def main(argv=None) -> int:
     finally:
         wall = time.monotonic() - t0
         codes = {}
+        if hardware and procs.get("sim") and procs["sim"].poll() is None:
+            change_state(node, "hopper_bridge", Transition.TRANSITION_DEACTIVATE)  # motor off
+        emulator = procs.pop("emulator", None)
         for p in procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
+        if emulator is not None:  # the board goes last, after the bridge has disabled it
+            procs["emulator"] = emulator
+            for p in procs.values():
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    pass
+            if emulator.poll() is None:
+                emulator.send_signal(signal.SIGINT)
         for n, p in procs.items():
             try:
                 codes[n] = p.wait(timeout=10)
@@ -349,11 +470,16 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}
+    if truth_log is not None and truth_log.exists():  # the emulator's true apexes
+        for line in truth_log.read_text().splitlines():
+            apex = json.loads(line)
+            w._true_apex[apex["hop"]] = apex["clearance"]
     summary = w.summary()
     summary.update(
         model=a.model,
         clearance=a.clearance,
         mode=a.mode,
+        backend=a.backend,
         composed=a.composed,
         hops_requested=a.hops,
         wall_s=wall,

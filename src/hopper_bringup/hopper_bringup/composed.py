@@ -1,6 +1,7 @@
-"""``composed``: the simulator, estimator, controller and monitor nodes in one process with one
-EventsExecutor (lower latency than separate processes). ``--config`` takes the JSON the bringup
-builds: {"sim": {...}, "estimator": {...}, "controller": {...}, "monitor": {...}}."""
+"""``composed``: the simulator (or, with ``--backend hardware``, the hardware bridge), estimator,
+controller and monitor nodes in one process with one EventsExecutor (lower latency and CPU than
+separate processes). ``--config`` takes the JSON the bringup builds:
+{"sim": {...}, "estimator": {...}, "controller": {...}, "monitor": {...}}."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import rclpy
 from hopper_control.controller_node import ControllerNode
 from hopper_control.estimator_node import EstimatorNode
 from hopper_control.monitor_node import MonitorNode
+from hopper_sim.bridge_node import BridgeNode
 from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown
 from hopper_sim.sim_node import SimulatorNode
 
@@ -27,10 +29,12 @@ CLASSES = {
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="composed")
     ap.add_argument("--config", default="{}")
+    ap.add_argument("--backend", choices=("sim", "hardware"), default="sim")
     a, rest = ap.parse_known_args(argv)
     cfg = json.loads(a.config)
     init_ros(rest)
-    nodes = [cls(**cfg.get(name, {})) for name, cls in CLASSES.items()]
+    classes = dict(CLASSES, sim=BridgeNode) if a.backend == "hardware" else CLASSES
+    nodes = [cls(**cfg.get(name, {})) for name, cls in classes.items()]
     ex = make_executor()
     for n in nodes:
         ex.add_node(n)
@@ -38,7 +42,10 @@ def main(argv=None) -> int:
         spin_until_shutdown(ex)
     finally:
         for n in nodes:
-            if hasattr(n, "on_shutdown"):
+            if isinstance(n, BridgeNode):
+                if n.core is not None:
+                    n._close()  # zero current, disabled, link closed
+            elif hasattr(n, "on_shutdown"):
                 n.on_shutdown()
             n.destroy_node()
         rclpy.try_shutdown()

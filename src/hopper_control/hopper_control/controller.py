@@ -41,6 +41,10 @@ class ControllerConfig:
     # period ahead makes the held value the period's mean force (without it a 1 kHz playback
     # loses about 1 cm of a 0.3 m hop).
     period: float = 1e-3  # [s]
+    # In real time the command for a sample acts some periods later (transport, the board's
+    # next tick): the profile is evaluated that much ahead too. About 2 cm of a 0.3 m hop are
+    # lost per millisecond of uncompensated delay.
+    actuation_delay: float = 0.0  # [s]
 
 
 class PlaybackController:
@@ -79,7 +83,7 @@ class PlaybackController:
         """Force for the current period; ``tau`` is the time since the detected touchdown (NaN
         before the first), ``y``/``yd`` the estimated parallel-spring state."""
         tr, c = self.traj, self.cfg
-        tau = tau + 0.5 * c.period
+        tau = tau + c.actuation_delay + 0.5 * c.period
         if not all(math.isfinite(v) for v in (y, yd)):
             return Command(0.0, 0.0, 0.0, SOURCE_SAFE)
         if not math.isfinite(tau) or tau > tr.duration:

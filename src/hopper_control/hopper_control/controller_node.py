@@ -80,6 +80,13 @@ class ControllerNode(Node):
         lpd = declare(self, "lock_pulse_duration", 0.0, "lock pulse [s]", (0.0, 0.1))
         self.timeout = declare(self, "hop_state_timeout", 0.05, "safe stop after [s]", (1e-3, 5.0))
         period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
+        delay = declare(
+            self,
+            "actuation_delay",
+            0.0,
+            "sample to the start of the period the command acts in [s] (0: lockstep)",
+            (0.0, 0.05),
+        )
         self.mode = declare(
             self,
             "mode",
@@ -88,7 +95,12 @@ class ControllerNode(Node):
             ["playback", "zero"],
         )
         self.cfg = ControllerConfig(
-            kp=kp, kd=kd, lock_pulse_force=lpf, lock_pulse_duration=lpd, period=period
+            kp=kp,
+            kd=kd,
+            lock_pulse_force=lpf,
+            lock_pulse_duration=lpd,
+            period=period,
+            actuation_delay=delay,
         )
         self.model: HopperModel | None = None
         self.ctl: PlaybackController | None = None

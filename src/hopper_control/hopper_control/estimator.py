@@ -161,6 +161,14 @@ class PhaseEstimator:
         self._flight_prev: tuple[float, float, float] | None = None  # t, foot height, velocity
 
     # -- main ---------------------------------------------------------------------------------
+    def predict(self, u: float):
+        """A period without a measurement (a sample lost on the way): propagate the estimate
+        through the current domain's flow, so the next update starts at the right time."""
+        if self.x is None or not math.isfinite(u):
+            return
+        i = DOMAINS.index(self.domain)
+        self.x = self._Fs[i] @ self.x + self._gus[i] * u + self._g0s[i]
+
     def update(self, t: float, pos, vel, u: float) -> EstimatorOutput:
         """One period: measured positions/velocities (NaN where not measured), and the motor
         force u that acted during the period that just ended."""

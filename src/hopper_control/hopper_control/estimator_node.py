@@ -55,6 +55,8 @@ class EstimatorNode(Node):
         self.model: HopperModel | None = None
         self.count = 0
         self.events = 0
+        self.predicted = 0  # periods without a sample, bridged by prediction
+        self._t_last = None
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
@@ -93,7 +95,15 @@ class EstimatorNode(Node):
                 x0[2] = 0.0
             self.est.reset(x0)
         t = stamp_to_float(msg.header.stamp)
-        out = self.est.update(t, pos, vel, u if math.isfinite(u) else 0.0)
+        u = u if math.isfinite(u) else 0.0
+        if self._t_last is not None:
+            gap = round((t - self._t_last) / self.period)
+            if 2 <= gap <= 100:  # samples lost in transport (hardware links): predict over them
+                for _ in range(gap - 1):
+                    self.est.predict(u)
+                self.predicted += gap - 1
+        self._t_last = t
+        out = self.est.update(t, pos, vel, u)
         self.count += 1
         state = hop_state_msg(out, msg.header.stamp, u)
         for kind, a, b in out.events:
@@ -103,7 +113,7 @@ class EstimatorNode(Node):
 
     def publish_diagnostics(self):
         ok = self.est is not None
-        values = {"samples": self.count, "events": self.events}
+        values = {"samples": self.count, "events": self.events, "predicted": self.predicted}
         if ok:
             values["domain"] = self.est.domain.label
         publish_status(

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from hopper_sim.wire import (
     C_ENABLE,
+    C_SAFE,
     F_BODY_OK,
     F_MOVER_OK,
     F_SPRING_OK,
@@ -120,6 +121,7 @@ class BridgeCore:
         self.setpoint_ma = 0  # last setpoint put on the wire
         self._thermal_t: float | None = None
         self.last_cmd_echo = 0
+        self.last_flags = 0
         self.latency_samples: list[float] = []  # command send -> echoed by the board [s]
         self._sent_at: dict[int, float] = {}
 
@@ -168,6 +170,7 @@ class BridgeCore:
             if len(self.latency_samples) > 100_000:
                 del self.latency_samples[:50_000]
         self.last_cmd_echo = pkt.cmd_echo
+        self.last_flags = pkt.flags
         return Sample(
             board + self._offset,
             self.cal.positions(pkt),
@@ -177,19 +180,20 @@ class BridgeCore:
         )
 
     # -- command ---------------------------------------------------------------------------
-    def command(self, force: float, now: float) -> bytes:
-        """A force command [N] from the controller: the frame to send (always a safe one)."""
+    def command(self, force: float, now: float, safe: bool = False) -> bytes:
+        """A force command [N] from the controller: the frame to send (always a safe one).
+        ``safe``: the controller's own safe-state command (not an answer to a sample)."""
         c = self.counters
         c["commands"] += 1
         if not math.isfinite(force):
             c["cmd_rejected_nonfinite"] += 1
-            return self._frame(0, now)
+            return self._frame(0, now, safe=True)
         self._last_cmd = now
         if not self.active:
             c["cmd_ignored_inactive"] += 1
-            return self._frame(0, now)
+            return self._frame(0, now, safe=safe)
         if not self.link_ok:
-            return self._frame(0, now)
+            return self._frame(0, now, safe=True)
         self._heat(now)
         want = 1e3 * force / self.cal.k_force
         peak = self.cal.limit_ma
@@ -198,7 +202,7 @@ class BridgeCore:
             c["cmd_clamped_peak"] += 1
         elif abs(want) > lim:
             c["cmd_derated_thermal"] += 1
-        return self._frame(max(-lim, min(lim, round(want))), now)
+        return self._frame(max(-lim, min(lim, round(want))), now, safe=safe)
 
     def tick(self, now: float) -> bytes | None:
         """Called often (every few ms): link and command watchdogs; a frame to send or None."""
@@ -209,25 +213,25 @@ class BridgeCore:
         if self.setpoint_ma != 0 and (stale_cmd or not self.link_ok or not self.active):
             if stale_cmd:
                 self.counters["watchdog_zeroed"] += 1
-            return self._frame(0, now)
+            return self._frame(0, now, safe=True)
         if (stale_cmd or not self.link_ok) and now - self._last_tx > self.cfg.keepalive_period:
-            return self._frame(0, now)  # keep the board informed (and its watchdog fed)
+            return self._frame(0, now, safe=True)  # keep the board informed and its watchdog fed
         return None
 
     def safe_frame(self, now: float) -> bytes:
         """Zero current, driver disabled (deactivate, shutdown)."""
         self.active = False
-        return self._frame(0, now)
+        return self._frame(0, now, safe=True)
 
     @property
     def enabled(self) -> bool:
         return self.active and self.link_ok
 
-    def _frame(self, current_ma: int, now: float) -> bytes:
+    def _frame(self, current_ma: int, now: float, safe: bool = False) -> bytes:
         self._heat(now)
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
-        flags = C_ENABLE if self.active else 0
+        flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)
         pkt = CommandPacket(self._tx_seq, int(now * 1e6), current_ma, flags, self._rx_seq or 0)
         frame = encode_command(pkt, self.cal.limit_ma)
         self.counters["tx_packets"] += 1

@@ -44,6 +44,8 @@ F_WATCHDOG = 1 << 5  # the board's own command watchdog has zeroed the current
 F_FAULT = 1 << 6  # driver fault (over-current, over-temperature)
 # Command flags.
 C_ENABLE = 1 << 0  # enable the motor driver; 0 = disabled, current ignored
+C_SAFE = 1 << 1  # sent by the bridge's own timer (watchdog, keepalive, safe state), not an
+# answer to a sensor frame
 
 I32 = 2**31 - 1
 U32 = 2**32

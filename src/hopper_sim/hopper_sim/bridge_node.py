@@ -1,0 +1,289 @@
+"""Hardware bridge node: the robot's board behind the simulator's topic contract.
+
+A lifecycle node (``hopper_bridge``). The estimator, controller and monitor cannot tell it from
+the simulator node, except that it never publishes ``/clock`` or ``ground_truth``.
+
+Lifecycle:
+  configure   open the UDP link to the board; publish states; send zero current, disabled.
+  activate    commands drive the motor (force -> current through motor_k_force).
+  deactivate  zero current, driver disabled; states keep flowing.
+  cleanup / shutdown  zero current, disabled; close the link.
+Publishes (relative names):
+  joint_states      sensor_msgs/JointState  body_height, mover_deflection, spring_deflection;
+                    position [m] from the encoder counts (NaN for an invalid reading),
+                    velocity NaN (the board measures positions only), effort [N] = measured
+                    current x motor_k_force on the mover joint. qos_stream. Stamped with the
+                    board's sample time mapped to this node's clock.
+  robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
+  /diagnostics      diagnostic_msgs/DiagnosticArray  link state, every drop and fault counter,
+                    thermal state, command latency (1 Hz).
+Subscribes:
+  actuator/command  hopper_msgs/ActuatorCommand   best effort; MODE_DISABLED sends zero.
+Parameters: model, params_file, peer_host, peer_port, local_port, watchdog_timeout [s],
+  link_timeout [s], spring_sensor, autostart (configure + activate at start).
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import sys
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from hopper_description.parameters import ParameterError, default_params, load_params
+from hopper_description.ros_conversions import params_to_msg
+from hopper_msgs.msg import ActuatorCommand
+from hopper_sim.bridge_core import BridgeConfig, BridgeCore
+from hopper_sim.node_util import declare, init_ros, qos_best_effort, qos_latched, qos_stream
+from hopper_sim.wire import F_ENABLED
+
+JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
+NAN3 = [math.nan] * 3
+
+
+class BridgeNode(LifecycleNode):
+    def __init__(self, **overrides):
+        super().__init__(
+            "hopper_bridge",
+            parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
+        )
+        self.p_model = declare(self, "model", "double", "robot model", ["double", "single"])
+        self.p_file = declare(self, "params_file", "", "parameter YAML ('' = model defaults)")
+        self.peer_host = declare(self, "peer_host", "127.0.0.1", "the board's IPv4 address")
+        self.peer_port = declare(self, "peer_port", 27000, "the board's UDP port", (1, 65535))
+        self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
+        self.watchdog = declare(
+            self, "watchdog_timeout", 0.02, "zero current after [s] without commands", (1e-3, 1.0)
+        )
+        self.link_timeout = declare(
+            self, "link_timeout", 0.05, "link lost after [s] without sensors", (2e-3, 10.0)
+        )
+        self.spring_sensor = declare(self, "spring_sensor", True, "board measures the spring")
+        autostart = declare(self, "autostart", False, "configure and activate at start")
+        self.core: BridgeCore | None = None
+        self.sock: socket.socket | None = None
+        self._lock = threading.Lock()
+        self._rx_thread: threading.Thread | None = None
+        self._running = False
+        self._pubs = []
+        self._timers = []
+        self._sub = None
+        self.get_logger().info("hopper_bridge: unconfigured (configure opens the link)")
+        if autostart:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def on_configure(self, state: State) -> TransitionCallbackReturn:
+        try:
+            params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
+        except ParameterError as e:
+            self.get_logger().error(str(e))
+            return TransitionCallbackReturn.FAILURE
+        self.params = params
+        cfg = BridgeConfig(
+            peer_host=socket.gethostbyname(self.peer_host),
+            peer_port=self.peer_port,
+            watchdog_timeout=self.watchdog,
+            link_timeout=self.link_timeout,
+            spring_sensor=self.spring_sensor,
+        )
+        self.core = BridgeCore(params, cfg)
+        try:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.sock.bind(("0.0.0.0", self.local_port))
+        except OSError as e:
+            self.get_logger().error(f"cannot open udp/{self.local_port}: {e}")
+            return TransitionCallbackReturn.FAILURE
+        self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
+        self.pub_par = self.create_publisher(
+            type(params_to_msg(params)), "robot_parameters", qos_latched()
+        )
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pubs = [self.pub_js, self.pub_par, self.pub_diag]
+        self.pub_par.publish(params_to_msg(params))
+        self._sub = self.create_subscription(
+            ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
+        )
+        self._timers = [
+            self.create_timer(0.002, self.on_tick),
+            self.create_timer(1.0, self.publish_diagnostics),
+        ]
+        self._running = True
+        self._rx_thread = threading.Thread(target=self._receive_loop, daemon=True)
+        self._rx_thread.start()
+        self._send(self.core.safe_frame(self._now()))
+        self.get_logger().info(
+            f"configured: board {cfg.peer_host}:{cfg.peer_port}, local udp/{self.local_port}, "
+            f"watchdog {1e3 * self.watchdog:.0f} ms; actuation disabled until activate"
+        )
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: State) -> TransitionCallbackReturn:
+        with self._lock:
+            self.core.active = True
+        self.get_logger().info("active: commands drive the motor")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: State) -> TransitionCallbackReturn:
+        self._safe_state()
+        self.get_logger().info("inactive: zero current, driver disabled")
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: State) -> TransitionCallbackReturn:
+        self._close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _safe_state(self):
+        if self.core is None or self.sock is None:
+            return
+        with self._lock:
+            frame = self.core.safe_frame(self._now())
+        for _ in range(3):  # UDP: say it more than once
+            self._send(frame)
+            time.sleep(0.001)
+
+    def _close(self):
+        self._safe_state()
+        self._running = False
+        if self._rx_thread is not None:
+            self._rx_thread.join(timeout=1.0)
+            self._rx_thread = None
+        for t in self._timers:
+            self.destroy_timer(t)
+        self._timers = []
+        if self._sub is not None:
+            self.destroy_subscription(self._sub)
+            self._sub = None
+        for p in self._pubs:
+            self.destroy_publisher(p)
+        self._pubs = []
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+        self.core = None
+
+    # -- data path --------------------------------------------------------------------------
+    def _now(self) -> float:
+        return time.monotonic()
+
+    def _send(self, frame: bytes | None):
+        if frame is None or self.sock is None:
+            return
+        try:
+            self.sock.sendto(frame, (self.core.cfg.peer_host, self.core.cfg.peer_port))
+        except OSError:
+            pass  # board not there: the link monitor reports it
+
+    def _receive_loop(self):
+        """Sensor frames are published as they arrive (no executor hop: less latency)."""
+        # The GIL's default 5 ms switch interval would let a busy executor thread delay a frame
+        # by up to five control periods.
+        sys.setswitchinterval(2e-4)
+        sock = self.sock
+        wall_minus_mono = time.time() - time.monotonic()
+        while self._running:
+            try:
+                ready, _, _ = select.select([sock], [], [], 0.05)
+                if not ready:
+                    continue
+                data, addr = sock.recvfrom(2048)
+            except OSError:
+                continue
+            now = self._now()
+            with self._lock:
+                sample = self.core.receive(data, addr, now)
+            if sample is None:
+                continue
+            js = JointState()
+            t = sample.stamp + wall_minus_mono
+            js.header.stamp.sec = int(t)
+            js.header.stamp.nanosec = int((t - int(t)) * 1e9)
+            js.name = JOINTS
+            js.position = list(sample.positions)
+            js.velocity = NAN3
+            js.effort = [0.0, sample.force, 0.0]
+            if math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1]):
+                self.pub_js.publish(js)
+
+    def on_command(self, msg: ActuatorCommand):
+        force = msg.force if msg.mode == ActuatorCommand.MODE_FORCE else 0.0
+        safe = msg.source == ActuatorCommand.SOURCE_SAFE
+        with self._lock:
+            frame = self.core.command(force, self._now(), safe)
+        self._send(frame)
+
+    def on_tick(self):
+        with self._lock:
+            frame = self.core.tick(self._now())
+        self._send(frame)
+
+    def publish_diagnostics(self):
+        with self._lock:
+            c = dict(self.core.counters)
+            link_ok, active = self.core.link_ok, self.core.active
+            theta, lim = self.core.thermal.theta, self.core.thermal.limit()
+            lat = sorted(self.core.latency_samples[-1000:])
+            board_enabled = bool(self.core.last_flags & F_ENABLED)
+        st = DiagnosticStatus(name=f"{self.get_name()}: link", hardware_id="hopper_board")
+        drops = sum(v for k, v in c.items() if k.startswith("rx_") and k != "rx_packets")
+        if not link_ok:
+            st.level, st.message = DiagnosticStatus.ERROR, "link lost: zero current"
+        elif drops or c["cmd_rejected_nonfinite"] or c["watchdog_zeroed"]:
+            st.level, st.message = DiagnosticStatus.WARN, f"{drops} frames dropped"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "ok"
+        values = {**c, "link_ok": link_ok, "active": active, "board_enabled": board_enabled}
+        values["thermal_theta"] = f"{theta:.4f}"
+        values["current_limit_A"] = f"{lim:.3f}"
+        if lat:
+            values["latency_median_ms"] = f"{1e3 * lat[len(lat) // 2]:.3f}"
+            values["latency_p99_ms"] = f"{1e3 * lat[int(0.99 * (len(lat) - 1))]:.3f}"
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(arr)
+
+
+def main(args=None):
+    import signal
+
+    from hopper_sim.node_util import make_executor
+
+    init_ros(args)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    node = BridgeNode()
+    ex = make_executor()
+    ex.add_node(node)
+    try:
+        while rclpy.ok() and not stop:
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        # Whatever the state: zero current, disabled, link closed, before the process ends.
+        if node.core is not None:
+            node._close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,384 @@
+"""Hardware emulator: the robot's board, played by the exact hybrid simulator in real time.
+
+It speaks wire protocol v1 (``docs/wire_protocol.md``) over UDP exactly as the board must:
+every control period it samples the encoders (noise, quantization to counts), sends a sensor
+frame to the bridge, and applies the newest valid command frame (current setpoint, enable)
+through the motor's force constant. Like a real driver it has its own command watchdog and
+current limit. Fault injection (options) tests the bridge: packet loss, delay and jitter,
+corruption, duplication, disconnects, sensor dropout.
+
+Usage: ``hardware_emulator --bridge-port 27001 --port 27000 [--loss 0.01 ...]``; it runs until
+SIGINT/SIGTERM and can write the true apex clearances (``--truth-log``, JSON lines) and its
+counters (``--summary``) for tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import math
+import select
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hopper_description.model import HopperModel
+from hopper_description.parameters import default_params, load_params
+from hopper_sim.hybrid import HybridSimulator, apex_state
+from hopper_sim.wire import (
+    C_ENABLE,
+    C_SAFE,
+    F_BODY_OK,
+    F_ENABLED,
+    F_MOVER_OK,
+    F_SPRING_OK,
+    F_WATCHDOG,
+    Calibration,
+    CommandPacket,
+    SensorPacket,
+    WireError,
+    decode,
+    encode_sensor,
+    seq_newer,
+)
+
+
+@dataclass
+class Faults:
+    """Fault injection; probabilities per packet, times [s]."""
+
+    loss: float = 0.0  # drop a frame (either direction)
+    delay: float = 0.0  # added one-way delay of sensor frames
+    jitter: float = 0.0  # uniform extra delay in [0, jitter]
+    corrupt: float = 0.0  # flip a random byte of a frame (either direction)
+    duplicate: float = 0.0  # send a sensor frame twice
+    dropout: float = 0.0  # mark one encoder reading invalid
+    disconnect_at: list[float] = field(default_factory=list)  # link cut starts [s since start]
+    disconnect_for: float = 0.0  # duration of each cut [s]
+    seed: int = 0
+
+    def cut(self, t: float) -> bool:
+        return any(t0 <= t < t0 + self.disconnect_for for t0 in self.disconnect_at)
+
+
+class Board:
+    """The board's logic without sockets: command parsing, watchdog, sensing, physics."""
+
+    def __init__(
+        self, params, clearance: float, period: float = 1e-3, watchdog: float = 0.05, seed=0
+    ):
+        self.params = params
+        self.model = HopperModel(params)
+        self.cal = Calibration.from_params(params)
+        self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
+        self.period = period
+        self.watchdog = watchdog
+        self.rng = np.random.default_rng(seed)
+        self.pos_noise = np.array([2e-5, 2e-6, 2e-5])  # [m] std, as the simulator's sensors
+        self.current_ma = 0
+        self.enabled = False
+        self._cmd_seq: int | None = None
+        self._last_cmd_t = -math.inf
+        self.t = 0.0
+        self.seq = 0
+        self.counters = {"cmd_applied": 0, "cmd_rejected": 0, "cmd_stale": 0, "watchdog": 0}
+        self.applied: list[int] = []  # every setpoint applied [mA] (tests check the limits)
+        self.apexes: list[dict] = []
+        self.watchdog_tripped = False
+        self.last_echo = -1  # sensor sequence the newest applied command answered
+        # Hold the robot at its starting apex until the driver is first enabled (as a user holds
+        # it before releasing it), so that a run starts when the graph is ready.
+        self.hold = False
+
+    def on_command(self, data: bytes) -> bool:
+        """Parse a command frame; apply it only if valid and newer. True if applied."""
+        try:
+            pkt = decode(data)
+        except WireError:
+            self.counters["cmd_rejected"] += 1
+            return False
+        if not isinstance(pkt, CommandPacket) or abs(pkt.current_ma) > self.cal.limit_ma:
+            self.counters["cmd_rejected"] += 1
+            return False
+        if self._cmd_seq is not None and not seq_newer(pkt.seq, self._cmd_seq):
+            self.counters["cmd_stale"] += 1
+            return False
+        self._cmd_seq = pkt.seq
+        if not pkt.flags & C_SAFE:
+            self.last_echo = pkt.sensor_echo
+        self.enabled = bool(pkt.flags & C_ENABLE)
+        self.current_ma = pkt.current_ma if self.enabled else 0
+        self._last_cmd_t = self.t
+        self.watchdog_tripped = False
+        self.counters["cmd_applied"] += 1
+        self.applied.append(self.current_ma)
+        return True
+
+    def step(self) -> list:
+        """One control period of physics with the current held; returns the events."""
+        if self.current_ma and self.t - self._last_cmd_t > self.watchdog:
+            self.current_ma = 0  # the board's own watchdog: the bridge has gone quiet
+            self.watchdog_tripped = True
+            self.counters["watchdog"] += 1
+        self.t += self.period
+        if self.hold:
+            if not self.enabled:
+                return []
+            self.hold = False
+        force = self.cal.force_of(self.current_ma)
+        events = self.sim.advance(force, self.period, record=False)
+        for e in events:
+            if e.kind == "apex":
+                self.apexes.append(
+                    {"t": e.t, "hop": e.hop, "clearance": self.model.foot_height(e.x_plus[:3])}
+                )
+        return events
+
+    def sensor_frame(self, stamp_us: int, dropout: int | None = None) -> bytes:
+        x = self.sim.x
+        pos = x[:3] + self.rng.normal(0.0, self.pos_noise)
+        b, m, s = self.cal.counts(*pos)
+        flags = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+        if dropout is not None:
+            flags &= ~(F_BODY_OK, F_MOVER_OK, F_SPRING_OK)[dropout]
+        if self.enabled:
+            flags |= F_ENABLED
+        if self.watchdog_tripped:
+            flags |= F_WATCHDOG
+        self.seq = (self.seq + 1) % 2**32
+        pkt = SensorPacket(self.seq, stamp_us, b, m, s, self.current_ma, self._cmd_seq or 0, flags)
+        return encode_sensor(pkt)
+
+
+class Link:
+    """UDP socket with the fault injector between the board and the bridge."""
+
+    def __init__(self, port: int, bridge: tuple[str, int], faults: Faults):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(("127.0.0.1" if bridge[0] == "127.0.0.1" else "0.0.0.0", port))
+        self.sock.setblocking(False)
+        self.bridge = bridge
+        self.f = faults
+        self.rng = np.random.default_rng(faults.seed + 1)
+        self._queue: list[tuple[float, int, bytes]] = []
+        self._n = 0
+        self.counters = {"tx": 0, "tx_lost": 0, "tx_corrupted": 0, "tx_duplicated": 0}
+        self.counters.update(rx=0, rx_lost=0, rx_corrupted=0, rx_foreign=0, cut=0)
+
+    def _mutate(self, data: bytes) -> bytes:
+        b = bytearray(data)
+        i = int(self.rng.integers(len(b)))
+        b[i] ^= int(self.rng.integers(1, 256))
+        return bytes(b)
+
+    def send(self, data: bytes, now: float, t_run: float):
+        f, c = self.f, self.counters
+        if f.cut(t_run):
+            c["cut"] += 1
+            return
+        if f.loss and self.rng.random() < f.loss:
+            c["tx_lost"] += 1
+            return
+        if f.corrupt and self.rng.random() < f.corrupt:
+            data = self._mutate(data)
+            c["tx_corrupted"] += 1
+        copies = 2 if f.duplicate and self.rng.random() < f.duplicate else 1
+        c["tx_duplicated"] += copies - 1
+        for _ in range(copies):
+            due = now + f.delay + (f.jitter * self.rng.random() if f.jitter else 0.0)
+            self._n += 1
+            heapq.heappush(self._queue, (due, self._n, data))
+        self.flush(now)
+
+    def flush(self, now: float):
+        while self._queue and self._queue[0][0] <= now:
+            _, _, data = heapq.heappop(self._queue)
+            try:
+                self.sock.sendto(data, self.bridge)
+                self.counters["tx"] += 1
+            except OSError:
+                pass  # nobody listening yet: a real link loses the frame too
+
+    def receive(self, t_run: float) -> list[bytes]:
+        out, f, c = [], self.f, self.counters
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out  # e.g. ICMP port unreachable reported on a later recv
+            if f.cut(t_run):
+                c["cut"] += 1
+                continue
+            if addr[1] != self.bridge[1]:
+                c["rx_foreign"] += 1
+                continue
+            c["rx"] += 1
+            if f.loss and self.rng.random() < f.loss:
+                c["rx_lost"] += 1
+                continue
+            if f.corrupt and self.rng.random() < f.corrupt:
+                data = self._mutate(data)
+                c["rx_corrupted"] += 1
+            out.append(data)
+
+
+def run(
+    board: Board,
+    link: Link,
+    faults: Faults,
+    duration: float | None,
+    truth_log=None,
+    lockstep: bool = False,
+):
+    """The real-time loop: sleep to each period's start, send the sample, read commands, step.
+
+    ``lockstep`` (tests): the board's clock advances one period only when a command answering
+    the last sample arrives (its sensor echo), so a run is reproducible whatever the load;
+    after 0.2 s without one the period is stepped anyway with the command held.
+    """
+    stop = {"now": False}
+
+    def on_signal(*_):
+        stop["now"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rng = np.random.default_rng(faults.seed + 2)
+    t0 = time.monotonic()
+    k = 0
+    late = 0
+    logged = 0
+    while not stop["now"] and lockstep:
+        t_board = t0 + k * board.period
+        t_run = time.monotonic() - t0
+        frame = board.sensor_frame(round(t_board * 1e6))
+        link.send(frame, time.monotonic(), t_run)
+        waited = time.monotonic()
+        answered = False
+        while not answered and not stop["now"] and time.monotonic() - waited < 0.2:
+            r, _, _ = select.select([link.sock], [], [], 0.01)
+            if r:
+                for data in link.receive(time.monotonic() - t0):
+                    if board.on_command(data) and board.last_echo == board.seq:
+                        answered = True
+        if not answered:
+            late += 1
+        board.step()
+        if truth_log is not None and len(board.apexes) > logged:
+            for a in board.apexes[logged:]:
+                truth_log.write(json.dumps(a) + "\n")
+            truth_log.flush()
+            logged = len(board.apexes)
+        k += 1
+        if duration is not None and k * board.period >= duration:
+            break
+    while not stop["now"] and not lockstep:
+        due = t0 + k * board.period
+        now = time.monotonic()
+        if due > now:
+            time.sleep(due - now)  # no busy wait: the board's CPU is the bridge's neighbour here
+        now = time.monotonic()
+        if now - due > board.period:
+            late += 1
+        t_run = now - t0
+        # Sample x(kT) with the current that acted over the period just ended, stamped with the
+        # sampling instant kT on the board's clock (a late loop is transport delay, not a later
+        # sample); then the newest command holds over [kT, (k+1)T].
+        dropout = int(rng.integers(3)) if faults.dropout and rng.random() < faults.dropout else None
+        link.send(board.sensor_frame(round(due * 1e6), dropout), now, t_run)
+        for data in link.receive(t_run):
+            board.on_command(data)
+        board.step()
+        if truth_log is not None and len(board.apexes) > logged:
+            for a in board.apexes[logged:]:
+                truth_log.write(json.dumps(a) + "\n")
+            truth_log.flush()
+            logged = len(board.apexes)
+        k += 1
+        if duration is not None and t_run >= duration:
+            break
+    return {"periods": k, "late_periods": late, **board.counters, **link.counters}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="hardware_emulator", description=__doc__.split("\n")[0])
+    ap.add_argument("--model", choices=("double", "single"), default="double")
+    ap.add_argument("--params", type=Path, help="parameter YAML (default: the model's)")
+    ap.add_argument("--port", type=int, default=27000, help="the board's UDP port")
+    ap.add_argument("--bridge-host", default="127.0.0.1")
+    ap.add_argument("--bridge-port", type=int, default=27001)
+    ap.add_argument("--clearance", type=float, default=0.3, help="initial apex clearance [m]")
+    ap.add_argument("--period", type=float, default=1e-3, help="control period [s]")
+    ap.add_argument("--watchdog", type=float, default=0.05, help="board watchdog [s]")
+    ap.add_argument("--duration", type=float, help="stop after this many seconds")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--hold-until-enabled",
+        action="store_true",
+        help="keep the robot at its starting apex until the driver is first enabled",
+    )
+    for name, helptext in [
+        ("loss", "probability of losing a frame"),
+        ("delay", "added delay of sensor frames [s]"),
+        ("jitter", "uniform extra delay up to this [s]"),
+        ("corrupt", "probability of corrupting a frame"),
+        ("duplicate", "probability of duplicating a sensor frame"),
+        ("dropout", "probability of an invalid encoder reading"),
+        ("disconnect-for", "length of each link cut [s]"),
+    ]:
+        ap.add_argument(f"--{name}", type=float, default=0.0, help=helptext)
+    ap.add_argument(
+        "--disconnect-at", type=float, action="append", default=[], help="cut the link at [s]"
+    )
+    ap.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance a period only when its command has arrived (reproducible tests)",
+    )
+    ap.add_argument("--truth-log", type=Path, help="write true apexes as JSON lines here")
+    ap.add_argument("--summary", type=Path, help="write the counters as JSON here at exit")
+    a = ap.parse_args(argv)
+    for name in ("loss", "corrupt", "duplicate", "dropout"):
+        v = getattr(a, name)
+        if not 0.0 <= v <= 1.0:
+            ap.error(f"--{name} {v}: a probability, allowed range [0, 1]")
+    params = load_params(a.params) if a.params else default_params(a.model)
+    faults = Faults(
+        a.loss,
+        a.delay,
+        a.jitter,
+        a.corrupt,
+        a.duplicate,
+        a.dropout,
+        a.disconnect_at,
+        a.disconnect_for,
+        a.seed,
+    )
+    board = Board(params, a.clearance, a.period, a.watchdog, a.seed)
+    board.hold = a.hold_until_enabled
+    link = Link(a.port, (a.bridge_host, a.bridge_port), faults)
+    print(f"hardware_emulator: board on udp/{a.port}, bridge at {a.bridge_host}:{a.bridge_port}")
+    sys.stdout.flush()
+    log = open(a.truth_log, "w") if a.truth_log else None
+    try:
+        counters = run(board, link, faults, a.duration, log, a.lockstep)
+    finally:
+        if log:
+            log.close()
+    print(f"hardware_emulator: {json.dumps(counters)}")
+    if a.summary:
+        a.summary.write_text(json.dumps(counters))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""Wire protocol, bridge core and board logic without sockets or ROS."""
+
+import math
+import struct
+import zlib
+
+import numpy as np
+import pytest
+
+from hopper_description.parameters import default_params
+from hopper_sim.bridge_core import BridgeConfig, BridgeCore, ThermalModel
+from hopper_sim.emulator import Board
+from hopper_sim.wire import (
+    C_ENABLE,
+    COMMAND_SIZE,
+    F_BODY_OK,
+    F_MOVER_OK,
+    F_SPRING_OK,
+    SENSOR_SIZE,
+    Calibration,
+    CommandPacket,
+    SensorPacket,
+    StreamDecoder,
+    WireError,
+    decode,
+    encode_command,
+    encode_sensor,
+)
+
+P = default_params("double")
+PEER = ("127.0.0.1", 27000)
+ALL_OK = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+
+
+def sensor(seq, stamp_us=None, counts=(30000, 100, -50), current=0, flags=ALL_OK, echo=0):
+    stamp_us = seq * 1000 if stamp_us is None else stamp_us
+    return encode_sensor(SensorPacket(seq, stamp_us, *counts, current, echo, flags))
+
+
+def active_core(**cfg):
+    core = BridgeCore(P, BridgeConfig(**cfg))
+    core.active = True
+    core.receive(sensor(1), PEER, 0.0)
+    return core
+
+
+def setpoint(frame):
+    return decode(frame).current_ma
+
+
+def test_round_trip_and_sizes():
+    s = SensorPacket(7, 123456789, -5, 65000, 12, -3000, 6, ALL_OK)
+    c = CommandPacket(2**32 - 1, 99, -22500, C_ENABLE, 7)
+    assert len(encode_sensor(s)) == SENSOR_SIZE == 44
+    assert len(encode_command(c, 22500)) == COMMAND_SIZE == 32
+    assert decode(encode_sensor(s)) == s
+    assert decode(encode_command(c, 22500)) == c
+
+
+def test_every_single_byte_error_is_caught():
+    frame = sensor(5)
+    for i in range(len(frame)):
+        for bit in range(8):
+            b = bytearray(frame)
+            b[i] ^= 1 << bit
+            with pytest.raises(WireError):
+                decode(bytes(b))
+
+
+def test_version_and_length_are_checked():
+    frame = bytearray(sensor(5))
+    frame[2] = 2
+    frame[-4:] = struct.pack("<I", zlib.crc32(bytes(frame[:-4])))
+    with pytest.raises(WireError) as e:
+        decode(bytes(frame))
+    assert e.value.kind == "version"
+    for bad in (b"", b"HP", sensor(5)[:-1], sensor(5) + b"\0"):
+        with pytest.raises(WireError) as e:
+            decode(bad)
+        assert e.value.kind == "malformed"
+
+
+def test_out_of_range_setpoint_is_never_encoded():
+    with pytest.raises(ValueError):
+        encode_command(CommandPacket(1, 0, 22501, C_ENABLE, 0), 22500)
+    cal = Calibration.from_params(P)
+    assert cal.limit_ma == 22500  # 450 N / 20 N/A
+    with pytest.raises(ValueError):
+        cal.current_ma_of(float("nan"))
+    assert cal.current_ma_of(1e9) == 22500 and cal.current_ma_of(-1e9) == -22500
+
+
+def test_calibration_is_the_parameter_set():
+    cal = Calibration.from_params(P)
+    pkt = decode(sensor(1, counts=(41000, 2500, -300)))
+    z, y, d = cal.positions(pkt)
+    assert z == pytest.approx(41000 * P.enc_body_resolution)
+    assert y == pytest.approx(2500 * P.enc_mover_resolution)
+    assert d == pytest.approx(-300 * P.enc_spring_resolution)
+    assert cal.counts(z, y, d) == (41000, 2500, -300)
+    assert cal.force_of(1500) == pytest.approx(1.5 * P.motor_k_force)
+
+
+def test_stream_decoder_resynchronises():
+    frames = [sensor(i) for i in range(1, 6)]
+    garbage = b"\x00HPx\x01" + b"HP" + bytes(10)
+    blob = garbage + frames[0] + frames[1][:9] + b"\xff" + frames[2] + frames[3] + frames[4]
+    dec = StreamDecoder()
+    got = []
+    for i in range(0, len(blob), 7):  # arbitrary chunking, as a UART delivers it
+        got += dec.feed(blob[i : i + 7])
+    assert [p.seq for p in got] == [1, 3, 4, 5]
+    assert sum(dec.errors.values()) > 0
+
+
+def test_bridge_accepts_only_the_peer_in_order():
+    core = BridgeCore(P)
+    assert core.receive(sensor(1), ("127.0.0.1", 27999), 0.0) is None
+    assert core.receive(sensor(1), ("10.0.0.9", 27000), 0.0) is None
+    assert core.counters["rx_foreign"] == 2
+    s = core.receive(sensor(1), PEER, 0.0)
+    assert s is not None and s.positions[0] == pytest.approx(0.3)
+    assert core.receive(sensor(1), PEER, 0.001) is None  # duplicate
+    assert core.receive(sensor(4), PEER, 0.002) is not None
+    assert core.receive(sensor(3), PEER, 0.003) is None  # out of order
+    assert core.counters["rx_duplicate"] == 1
+    assert core.counters["rx_stale"] == 1
+    assert core.counters["rx_lost"] == 2
+    assert core.counters["rx_packets"] == 2
+
+
+def test_stamps_follow_the_board_clock_not_the_jitter():
+    core = BridgeCore(P)
+    rng = np.random.default_rng(1)
+    stamps, arrivals = [], []
+    for k in range(1, 500):
+        arrivals.append(5.0 + 1e-3 * k + 1e-4 + abs(rng.normal(0, 3e-4)))
+        stamps.append(core.receive(sensor(k, stamp_us=k * 1000), PEER, arrivals[-1]).stamp)
+    d = np.diff(stamps)
+    # Steps only when a smaller delay is seen: 9 in 10 intervals exact, spread 10x below.
+    assert np.mean(np.abs(d - 1e-3) < 1e-9) > 0.9
+    assert np.std(d) < 0.1 * np.std(np.diff(arrivals))
+    assert 0.0 < stamps[-1] - (5.0 + 0.499 + 1e-4) < 1e-4
+
+
+def test_commands_are_limited_and_nan_never_reaches_the_wire():
+    core = active_core()
+    assert setpoint(core.command(100.0, 0.001)) == 5000  # 100 N / 20 N/A
+    for bad in (math.nan, math.inf, -math.inf):
+        assert setpoint(core.command(bad, 0.002)) == 0
+    assert core.counters["cmd_rejected_nonfinite"] == 3
+    assert setpoint(core.command(1e6, 0.003)) == 22500
+    assert setpoint(core.command(-1e6, 0.004)) == -22500
+    assert core.counters["cmd_clamped_peak"] == 2
+
+
+def test_inactive_bridge_sends_zero_disabled():
+    core = BridgeCore(P)
+    core.receive(sensor(1), PEER, 0.0)
+    f = decode(core.command(200.0, 0.001))
+    assert f.current_ma == 0 and not f.flags & C_ENABLE
+    assert core.counters["cmd_ignored_inactive"] == 1
+
+
+def test_watchdog_zeroes_after_the_timeout():
+    core = active_core(watchdog_timeout=0.02)
+    core.command(200.0, 0.0)
+    t = 0.0
+    for k in range(1, 40):
+        t = 1e-3 * k
+        core.receive(sensor(k + 1), PEER, t)  # the link stays up
+        frame = core.tick(t)
+        if frame is not None:
+            break
+    assert setpoint(frame) == 0 and 0.02 < t <= 0.022
+    assert core.counters["watchdog_zeroed"] == 1
+
+
+def test_link_loss_is_safe_and_recovers():
+    core = active_core(link_timeout=0.05)
+    core.command(100.0, 0.001)
+    frame = None
+    for k in range(2, 80):
+        t = 1e-3 * k
+        core.command(100.0, t)  # the controller keeps commanding
+        frame = core.tick(t) or frame
+    assert not core.link_ok and core.counters["link_lost"] == 1
+    assert setpoint(frame) == 0
+    assert setpoint(core.command(100.0, 0.081)) == 0  # no actuation without sensors
+    core.receive(sensor(90), PEER, 0.09)
+    assert core.link_ok and core.counters["link_recovered"] == 1
+    assert setpoint(core.command(100.0, 0.091)) == 5000
+
+
+def test_thermal_model_derates_to_the_continuous_current():
+    th = ThermalModel(i_peak=22.5, i_cont=3.75, tau=30.0)
+    assert th.limit() == 22.5
+    t = 0.0
+    while t < 600.0:  # demand the peak for ten minutes, get what the limit allows
+        th.update(th.limit(), 0.1)
+        t += 0.1
+    assert th.limit() == pytest.approx(3.75, rel=1e-3)
+    assert th.theta <= 1.0 + 1e-6
+    # The double-spring hop (about 40 N rms) stays far below the derating.
+    th2 = ThermalModel(22.5, 3.75, 30.0)
+    th2.update(2.0, 1e4)
+    assert th2.limit() == 22.5
+
+
+def test_bridge_derates_under_sustained_force():
+    core = active_core(link_timeout=1e9, watchdog_timeout=1e9)
+    for k in range(1, 200_000, 50):
+        core.command(300.0, 1e-3 * k)  # 300 N = 4x the continuous force for 200 s
+    assert abs(setpoint(core.command(300.0, 200.0))) <= 3750 + 1
+    assert core.counters["cmd_derated_thermal"] > 0
+
+
+def test_board_applies_only_valid_newer_commands():
+    board = Board(P, 0.3)
+    ok = encode_command(CommandPacket(5, 0, 1000, C_ENABLE, 0), 22500)
+    assert board.on_command(ok) and board.current_ma == 1000
+    assert not board.on_command(ok)  # replay
+    old = encode_command(CommandPacket(4, 0, 2000, C_ENABLE, 0), 22500)
+    assert not board.on_command(old) and board.current_ma == 1000
+    off = encode_command(CommandPacket(6, 0, 3000, 0, 0), 22500)
+    assert board.on_command(off) and board.current_ma == 0  # disabled: no current
+
+
+def test_board_watchdog():
+    board = Board(P, 0.3, watchdog=0.05)
+    board.on_command(encode_command(CommandPacket(1, 0, 1000, C_ENABLE, 0), 22500))
+    for _ in range(60):
+        board.step()
+    assert board.current_ma == 0 and board.counters["watchdog"] == 1
+
+
+def test_fuzz_parsers_never_accept_a_bad_frame():
+    """10^5 random and mutated frames into the bridge's and the board's parsers."""
+    rng = np.random.default_rng(2026)
+    core = BridgeCore(P)
+    core.active = True
+    board = Board(P, 0.3)
+    seeds_s = [sensor(k, counts=(30000 + k, k, -k), current=k) for k in range(1, 50)]
+    seeds_c = [
+        encode_command(CommandPacket(k, k, int(v), C_ENABLE, 0), 22500)
+        for k, v in enumerate(rng.integers(-22500, 22501, 49), 1)
+    ]
+    valid = set(seeds_s) | set(seeds_c)
+    accepted_bad = 0
+    n = 100_000
+    for i in range(n):
+        pick = rng.integers(4)
+        base = (seeds_s if i % 2 else seeds_c)[rng.integers(49)]
+        if pick == 0:  # random bytes of a plausible or random length
+            data = rng.bytes(int(rng.choice([SENSOR_SIZE, COMMAND_SIZE, rng.integers(0, 80)])))
+        elif pick == 1:  # bit flips
+            b = bytearray(base)
+            for _ in range(rng.integers(1, 4)):
+                b[rng.integers(len(b))] ^= 1 << int(rng.integers(8))
+            data = bytes(b)
+        elif pick == 2:  # truncation or extension
+            data = base[: rng.integers(len(base))] if rng.random() < 0.5 else base + rng.bytes(3)
+        else:  # a valid frame's header on random payload
+            data = base[:16] + rng.bytes(len(base) - 16)
+        before = core.counters["rx_packets"]
+        core.receive(data, PEER, 1e-3 * i)
+        if core.counters["rx_packets"] > before and data not in valid:
+            accepted_bad += 1
+        b0 = board.counters["cmd_applied"]
+        board.on_command(data)
+        if board.counters["cmd_applied"] > b0 and data not in valid:
+            accepted_bad += 1
+    assert accepted_bad == 0
+    assert all(abs(c) <= 22500 for c in board.applied)
+    rejected = sum(core.counters[k] for k in ("rx_malformed", "rx_crc", "rx_version"))
+    assert rejected > 0.9 * n
