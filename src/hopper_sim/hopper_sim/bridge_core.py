@@ -118,6 +118,7 @@ class BridgeCore:
         self._rx_seq: int | None = None
         self._tx_seq = 0
         self._offset: float | None = None  # bridge clock - board clock [s] (minimum seen)
+        self._last_board = -math.inf  # newest board stamp [s]
         self.setpoint_ma = 0  # last setpoint put on the wire
         self._thermal_t: float | None = None
         self.last_cmd_echo = 0
@@ -150,13 +151,15 @@ class BridgeCore:
             c["rx_lost"] += (pkt.seq - self._rx_seq) % 2**32 - 1
         self._rx_seq = pkt.seq
         c["rx_packets"] += 1
+        board = 1e-6 * pkt.stamp_us
         if not self.link_ok:
             if self._last_rx > -math.inf:
                 c["link_recovered"] += 1
             self.link_ok = True
-            self._offset = None  # the board may have rebooted: learn its clock again
+        if board < self._last_board:
+            self._offset = None  # the board's clock went back (a reboot): learn it again
+        self._last_board = board
         self._last_rx = now
-        board = 1e-6 * pkt.stamp_us
         # The smallest (arrival - board stamp) is the fixed clock offset plus the least delay:
         # stamps mapped with it carry the board's timing, not the network jitter.
         if self._offset is None or now - board < self._offset:

@@ -1,0 +1,463 @@
+"""The hardware bridge over a real ROS graph: lifecycle, watchdog, link loss, bad packets and bad
+commands (against a scripted board in this process), and the swap of the simulator for the
+bridge + emulator under the unchanged estimator, controller and monitor."""
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from sensor_msgs.msg import JointState
+
+from hopper_description.parameters import default_params
+from hopper_msgs.msg import ActuatorCommand
+from hopper_sim.node_util import qos_best_effort
+from hopper_sim.wire import (
+    C_ENABLE,
+    C_SAFE,
+    F_BODY_OK,
+    F_MOVER_OK,
+    F_SPRING_OK,
+    SensorPacket,
+    decode,
+    encode_sensor,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+BRIDGE = ROOT / "install/hopper_sim/lib/hopper_sim/bridge_node"
+BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
+P = default_params("double")
+RES = P.enc_body_resolution
+OK = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+
+
+def free_port_pair():
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+class ScriptedBoard:
+    """The board's side of the link, played by the test: sends sensor frames at 1 kHz (or what
+    the test injects) and records every command frame with its arrival time."""
+
+    def __init__(self, port, bridge_port):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.01)
+        self.bridge = ("127.0.0.1", bridge_port)
+        self.frames = []  # (arrival monotonic time, CommandPacket)
+        self.seq = 0
+        self.sending = True
+        self._run = True
+        self.sent_valid = []
+        self._rx = threading.Thread(target=self._receive, daemon=True)
+        self._tx = threading.Thread(target=self._send_loop, daemon=True)
+        self._rx.start()
+        self._tx.start()
+
+    def frame(self, body_counts=42000, seq=None):
+        if seq is None:
+            self.seq += 1
+            seq = self.seq
+        return encode_sensor(
+            SensorPacket(seq, int(time.monotonic() * 1e6), body_counts, 100, -20, 0, 0, OK)
+        )
+
+    def _send_loop(self):
+        t = time.monotonic()
+        while self._run:
+            if self.sending:
+                self.sock.sendto(self.frame(), self.bridge)
+            t += 1e-3
+            time.sleep(max(0.0, t - time.monotonic()))
+
+    def _receive(self):
+        while self._run:
+            try:
+                data, _ = self.sock.recvfrom(2048)
+            except (TimeoutError, OSError):
+                continue
+            self.frames.append((time.monotonic(), decode(data)))
+
+    def close(self):
+        self._run = False
+        self._tx.join(1)
+        self._rx.join(1)
+        self.sock.close()
+
+
+@pytest.fixture
+def ros(ros_env):
+    rclpy.init()
+    node = rclpy.create_node("hardware_test")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def bridge(ros_env, ros):
+    """A bridge process (configured and active) and the scripted board it talks to."""
+    board_port, bridge_port = free_port_pair()
+    board = ScriptedBoard(board_port, bridge_port)
+    proc = subprocess.Popen(
+        [
+            str(BRIDGE),
+            "--ros-args",
+            "-p",
+            f"peer_port:={board_port}",
+            "-p",
+            f"local_port:={bridge_port}",
+            "-p",
+            "autostart:=true",
+        ],
+        env=ros_env,
+    )
+    diags = []
+    ros.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+    pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+    assert spin_until(ros, lambda: pub.get_subscription_count() > 0, 20.0)
+    assert spin_until(ros, lambda: board.frames, 10.0), "no frames from the bridge"
+    yield {"board": board, "proc": proc, "diags": diags, "pub": pub, "ports": board_port}
+    board.close()
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def spin_until(node, cond, timeout=10.0):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and not cond():
+        rclpy.spin_once(node, timeout_sec=0.01)
+    return bool(cond())
+
+
+def command(force, mode=ActuatorCommand.MODE_FORCE):
+    return ActuatorCommand(mode=mode, source=ActuatorCommand.SOURCE_MANUAL, force=float(force))
+
+
+def bridge_counters(node, diags, after=None):
+    """The newest link diagnostics of the bridge, as a dict (waits for one after ``after``)."""
+    n0 = len(diags) if after is None else after
+    spin_until(node, lambda: len(diags) > n0, 5.0)
+    for arr in reversed(diags):
+        for st in arr.status:
+            if st.name.endswith(": link"):
+                return {kv.key: kv.value for kv in st.values} | {"_level": st.level}
+    return {}
+
+
+def level_of(counters) -> int:
+    v = counters["_level"]
+    return v[0] if isinstance(v, bytes) else int(v)
+
+
+def test_commands_limits_and_nan_never_reach_the_wire(bridge, ros):
+    board, pub = bridge["board"], bridge["pub"]
+    n0 = len(board.frames)
+    bad = [math.nan, math.inf, -math.inf, 1e6, -1e6, 100.0]
+    for _ in range(20):
+        for f in bad:
+            pub.publish(command(f))
+            rclpy.spin_once(ros, timeout_sec=0.002)
+    spin_until(ros, lambda: False, 0.3)
+    frames = [p for _, p in board.frames[n0:]]
+    assert frames
+    currents = [p.current_ma for p in frames]
+    assert max(abs(c) for c in currents) <= 22500  # 450 N at 20 N/A, never beyond
+    assert 22500 in currents and -22500 in currents and 5000 in currents
+    c = bridge_counters(ros, bridge["diags"])
+    assert int(c["cmd_rejected_nonfinite"]) >= 3 * 15  # NaN and infinities: counted, zeroed
+    assert int(c["cmd_clamped_peak"]) >= 2 * 15
+
+
+def test_killed_controller_zeroes_the_current_within_the_watchdog(bridge, ros_env):
+    board = bridge["board"]
+    controller = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import rclpy, time\n"
+            "from hopper_msgs.msg import ActuatorCommand\n"
+            "from hopper_sim.node_util import qos_best_effort\n"
+            "rclpy.init(); n = rclpy.create_node('fake_controller')\n"
+            "p = n.create_publisher(ActuatorCommand, 'actuator/command', qos_best_effort())\n"
+            "while True:\n"
+            "    p.publish(ActuatorCommand(mode=1, force=100.0)); time.sleep(0.001)\n",
+        ],
+        env=ros_env,
+    )
+    try:
+        t_end = time.monotonic() + 20
+        while time.monotonic() < t_end and not any(
+            p.current_ma == 5000 for _, p in board.frames[-50:]
+        ):
+            time.sleep(0.05)
+        assert any(p.current_ma == 5000 for _, p in board.frames[-50:]), "controller not heard"
+        time.sleep(0.3)
+        n0 = len(board.frames) - 100  # some frames of the live controller, then its death
+        controller.send_signal(signal.SIGKILL)
+        controller.wait(5)
+        time.sleep(0.3)
+    finally:
+        if controller.poll() is None:
+            controller.kill()
+    after = board.frames[n0:]
+    last_on = max(i for i, (_, p) in enumerate(after) if p.current_ma == 5000)
+    t_last = after[last_on][0]
+    zero = [(t, p) for t, p in after[last_on + 1 :] if p.current_ma == 0]
+    assert zero, "the bridge never zeroed the current"
+    gap = zero[0][0] - t_last
+    assert zero[0][1].flags & C_SAFE
+    # watchdog_timeout 20 ms, checked every 2 ms; the margin is for a loaded 2-core machine
+    assert gap <= 0.020 + 0.010, f"zeroed {1e3 * gap:.1f} ms after the last command"
+    assert all(p.current_ma == 0 for _, p in after[last_on + 1 :])
+    print(f"watchdog: zero current {1e3 * gap:.1f} ms after the last command")
+
+
+def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
+    board = bridge["board"]
+    board.sending = False
+    states = []
+    ros.create_subscription(JointState, "joint_states", states.append, qos_best_effort(5000))
+    spin_until(ros, lambda: False, 0.3)
+    states.clear()
+    rng = np.random.default_rng(7)
+    other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    other.bind(("127.0.0.1", 0))
+    sent = {"valid": 0, "corrupt": 0, "foreign": 0, "duplicate": 0, "stale": 0}
+    for i in range(400):
+        good = board.frame(body_counts=40000 + i)
+        board.sock.sendto(good, board.bridge)
+        sent["valid"] += 1
+        r = rng.random()
+        if r < 0.25:
+            b = bytearray(board.frame(body_counts=99999))  # a frame that must never be seen
+            b[rng.integers(len(b))] ^= 1 << int(rng.integers(8))
+            board.sock.sendto(bytes(b), board.bridge)
+            sent["corrupt"] += 1
+            board.seq -= 1  # its sequence number is reused by the next valid frame
+        elif r < 0.35:
+            other.sendto(board.frame(body_counts=99999), board.bridge)
+            sent["foreign"] += 1
+            board.seq -= 1
+        elif r < 0.45:
+            board.sock.sendto(good, board.bridge)
+            sent["duplicate"] += 1
+        elif r < 0.55 and board.seq > 3:
+            board.sock.sendto(board.frame(body_counts=99999, seq=board.seq - 2), board.bridge)
+            sent["stale"] += 1
+        time.sleep(0.001)
+    other.close()
+    spin_until(ros, lambda: len(states) >= sent["valid"], 5.0)
+    spin_until(ros, lambda: False, 0.3)
+    heights = [round(s.position[0] / RES) for s in states]
+    assert 99999 not in heights  # nothing corrupted, foreign or stale was published
+    assert len(states) == sent["valid"]
+    c = bridge_counters(ros, bridge["diags"])
+    assert int(c["rx_crc"]) + int(c["rx_malformed"]) + int(c["rx_version"]) == sent["corrupt"]
+    assert int(c["rx_foreign"]) == sent["foreign"]
+    assert int(c["rx_duplicate"]) == sent["duplicate"]
+    assert int(c["rx_stale"]) == sent["stale"]
+
+
+def test_link_cut_is_safe_and_recovers(bridge, ros):
+    board, pub = bridge["board"], bridge["pub"]
+
+    def drive(seconds):
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            pub.publish(command(100.0))
+            rclpy.spin_once(ros, timeout_sec=0.001)
+
+    drive(0.3)
+    assert board.frames[-1][1].current_ma == 5000
+    board.sending = False  # the cable is pulled
+    t_cut = time.monotonic()
+    n0 = len(bridge["diags"])
+    drive(0.5)
+    during = [(t, p) for t, p in board.frames if t > t_cut + 0.05 + 0.01]
+    assert during and all(p.current_ma == 0 for _, p in during)  # safe after link_timeout
+    c = bridge_counters(ros, bridge["diags"], after=n0)
+    assert c["link_ok"] == "False" and int(c["link_lost"]) == 1
+    assert level_of(c) == 2  # DiagnosticStatus.ERROR
+    board.sending = True
+    t_back = time.monotonic()
+    drive(0.5)
+    back = [p for t, p in board.frames if t > t_back + 0.05]
+    assert back and back[-1].current_ma == 5000  # actuation resumes with the link
+    c = bridge_counters(ros, bridge["diags"])
+    assert c["link_ok"] == "True" and int(c["link_recovered"]) == 1
+
+
+def test_lifecycle_gates_actuation(ros_env, ros):
+    board_port, bridge_port = free_port_pair()
+    board = ScriptedBoard(board_port, bridge_port)
+    proc = subprocess.Popen(
+        [
+            str(BRIDGE),
+            "--ros-args",
+            "-p",
+            f"peer_port:={board_port}",
+            "-p",
+            f"local_port:={bridge_port}",
+        ],
+        env=ros_env,
+    )
+    try:
+        states = []
+        ros.create_subscription(JointState, "joint_states", states.append, qos_best_effort(100))
+        pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+        cli = ros.create_client(ChangeState, "/hopper_bridge/change_state")
+        assert cli.wait_for_service(timeout_sec=20.0)
+
+        def change(tid):
+            fut = cli.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            rclpy.spin_until_future_complete(ros, fut, timeout_sec=10.0)
+            return fut.result().success
+
+        time.sleep(0.3)
+        assert not board.frames and not states  # unconfigured: the link is closed
+        assert change(Transition.TRANSITION_CONFIGURE)
+        assert spin_until(ros, lambda: len(states) > 20, 10.0)  # configured: states flow
+        spin_until(ros, lambda: pub.get_subscription_count() > 0, 10.0)
+
+        def drive(seconds):
+            n0 = len(board.frames)
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                pub.publish(command(100.0))
+                rclpy.spin_once(ros, timeout_sec=0.001)
+            return [p for _, p in board.frames[n0:]]
+
+        inactive = drive(0.3)
+        assert inactive and all(p.current_ma == 0 and not p.flags & C_ENABLE for p in inactive)
+        assert change(Transition.TRANSITION_ACTIVATE)
+        active = drive(0.3)
+        assert active[-1].current_ma == 5000 and active[-1].flags & C_ENABLE
+        assert change(Transition.TRANSITION_DEACTIVATE)
+        off = drive(0.3)
+        assert off and all(p.current_ma == 0 and not p.flags & C_ENABLE for p in off)
+        assert change(Transition.TRANSITION_ACTIVATE)
+        assert drive(0.3)[-1].current_ma == 5000
+        proc.send_signal(signal.SIGINT)  # shutdown from the active state
+        assert proc.wait(10) == 0
+        time.sleep(0.1)
+        last = board.frames[-1][1]
+        assert last.current_ma == 0 and not last.flags & C_ENABLE
+    finally:
+        board.close()
+        if proc.poll() is None:
+            proc.kill()
+
+
+def run_bringup(env, tmp_path, name, *args):
+    out = tmp_path / f"{name}.json"
+    r = subprocess.run(
+        [
+            str(BRINGUP),
+            "--hops",
+            "10",
+            "--composed",
+            "--no-evaluate",
+            "--trajectory-dir",
+            str(tmp_path / "traj"),
+            "--json",
+            str(out),
+            *args,
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+def apexes(summary, key):
+    return {h["hop"]: h[key] for h in summary["hops"] if h["hop"] > 0 and h[key] is not None}
+
+
+def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
+    """Same estimator, controller and monitor; the backend swapped. Both lockstep (reproducible
+    on a loaded machine); the board measures positions only, so does the simulator here."""
+    board_port, bridge_port = free_port_pair()
+    env = dict(ros_env)
+    sim = run_bringup(env, tmp_path, "sim", "--sensor-set", "positions")
+    hw = run_bringup(
+        env,
+        tmp_path,
+        "hw",
+        "--backend",
+        "hardware",
+        "--board-port",
+        str(board_port),
+        "--bridge-port",
+        str(bridge_port),
+        "--emulator-args=--lockstep",
+    )
+    assert hw["backend"] == "hardware" and set(hw["exit_codes"]) == {"sim", "emulator"}
+    est_sim, est_hw = apexes(sim, "apex_clearance_est_m"), apexes(hw, "apex_clearance_est_m")
+    true_hw = apexes(hw, "apex_clearance_true_m")
+    hops = [h for h in range(2, 11) if h in est_sim and h in est_hw]
+    assert len(hops) >= 8
+    a_sim = np.array([est_sim[h] for h in hops])
+    a_hw = np.array([est_hw[h] for h in hops])
+    # The hardware path hops as the simulator does: 0.3 m within 2 cm, the two within 1 cm.
+    assert np.all(np.abs(a_hw - 0.3) < 0.02), a_hw
+    assert abs(a_hw.mean() - a_sim.mean()) < 0.005, (a_hw, a_sim)
+    assert np.max(np.abs(a_hw - a_sim)) < 0.01, (a_hw, a_sim)
+    # The estimate over the wire agrees with the emulator's true apex.
+    err = [abs(est_hw[h] - true_hw[h]) for h in hops if h in true_hw]
+    assert len(err) >= 8 and max(err) < 0.003, err
+    monitor = hw["poincare"]
+    assert monitor and monitor["estimate_valid"] and monitor["max_modulus"] < 1.0
+
+
+@pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
+def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
+    """Real time, 500 Hz, PD on y with the delay lead: the robot keeps hopping (a loose bound:
+    the shared 2-core machine's scheduling shows in the apex; the figures are in the notes)."""
+    board_port, bridge_port = free_port_pair()
+    hw = run_bringup(
+        ros_env,
+        tmp_path,
+        "rt",
+        "--backend",
+        "hardware",
+        "--board-port",
+        str(board_port),
+        "--bridge-port",
+        str(bridge_port),
+        "--control-period",
+        "0.002",
+        "--pd",
+        "--kp",
+        "3000",
+        "--actuation-delay",
+        "0.002",
+    )
+    true = apexes(hw, "apex_clearance_true_m")
+    assert len(true) >= 9
+    assert min(true.values()) > 0.1 and np.mean(list(true.values())) > 0.2, true
