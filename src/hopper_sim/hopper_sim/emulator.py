@@ -92,12 +92,15 @@ class Board:
         self.apexes: list[dict] = []
         self.watchdog_tripped = False
         self.last_echo = -1  # sensor sequence the newest applied command answered
+        self.sent_at: dict[int, float] = {}  # sensor sequence -> wall time it was sampled
+        self.latencies: list[float] = []  # sample -> its answer applied here [s]
         # Hold the robot at its starting apex until the driver is first enabled (as a user holds
         # it before releasing it), so that a run starts when the graph is ready.
         self.hold = False
 
-    def on_command(self, data: bytes) -> bool:
-        """Parse a command frame; apply it only if valid and newer. True if applied."""
+    def on_command(self, data: bytes, now: float | None = None) -> bool:
+        """Parse a command frame; apply it only if valid and newer. True if applied. With the
+        wall time ``now`` [s], the latency from the sample a command answers is recorded."""
         try:
             pkt = decode(data)
         except WireError:
@@ -112,6 +115,9 @@ class Board:
         self._cmd_seq = pkt.seq
         if not pkt.flags & C_SAFE:
             self.last_echo = pkt.sensor_echo
+            sent = self.sent_at.pop(pkt.sensor_echo, None)
+            if now is not None and sent is not None:
+                self.latencies.append(now - sent)
         self.enabled = bool(pkt.flags & C_ENABLE)
         self.current_ma = pkt.current_ma if self.enabled else 0
         self._last_cmd_t = self.t
@@ -152,6 +158,10 @@ class Board:
         if self.watchdog_tripped:
             flags |= F_WATCHDOG
         self.seq = (self.seq + 1) % 2**32
+        self.sent_at[self.seq] = time.monotonic()
+        if len(self.sent_at) > 2000:
+            for k in list(self.sent_at)[:1000]:
+                del self.sent_at[k]
         pkt = SensorPacket(self.seq, stamp_us, b, m, s, self.current_ma, self._cmd_seq or 0, flags)
         return encode_sensor(pkt)
 
@@ -268,7 +278,7 @@ def run(
             r, _, _ = select.select([link.sock], [], [], 0.01)
             if r:
                 for data in link.receive(time.monotonic() - t0):
-                    if board.on_command(data) and board.last_echo == board.seq:
+                    if board.on_command(data, time.monotonic()) and board.last_echo == board.seq:
                         answered = True
         if not answered:
             late += 1
@@ -296,7 +306,7 @@ def run(
         dropout = int(rng.integers(3)) if faults.dropout and rng.random() < faults.dropout else None
         link.send(board.sensor_frame(round(due * 1e6), dropout), now, t_run)
         for data in link.receive(t_run):
-            board.on_command(data)
+            board.on_command(data, time.monotonic())
         board.step()
         if truth_log is not None and len(board.apexes) > logged:
             for a in board.apexes[logged:]:
@@ -306,7 +316,13 @@ def run(
         k += 1
         if duration is not None and t_run >= duration:
             break
-    return {"periods": k, "late_periods": late, **board.counters, **link.counters}
+    out = {"periods": k, "late_periods": late, **board.counters, **link.counters}
+    if board.latencies:
+        lat = np.sort(board.latencies)
+        for q in (50, 90, 99):
+            out[f"latency_p{q}_ms"] = round(1e3 * float(np.percentile(lat, q)), 3)
+        out["answered"] = len(lat)
+    return out
 
 
 def main(argv=None) -> int:
