@@ -176,10 +176,10 @@ def test_commands_limits_and_nan_never_reach_the_wire(bridge, ros):
     board, pub = bridge["board"], bridge["pub"]
     n0 = len(board.frames)
     bad = [math.nan, math.inf, -math.inf, 1e6, -1e6, 100.0]
-    for _ in range(20):
-        for f in bad:
+    for f in bad:  # blocks of one value: a best-effort depth-1 subscriber may skip a few
+        for _ in range(20):
             pub.publish(command(f))
-            rclpy.spin_once(ros, timeout_sec=0.002)
+            time.sleep(0.003)
     spin_until(ros, lambda: False, 0.3)
     frames = [p for _, p in board.frames[n0:]]
     assert frames
@@ -187,8 +187,8 @@ def test_commands_limits_and_nan_never_reach_the_wire(bridge, ros):
     assert max(abs(c) for c in currents) <= 22500  # 450 N at 20 N/A, never beyond
     assert 22500 in currents and -22500 in currents and 5000 in currents
     c = bridge_counters(ros, bridge["diags"])
-    assert int(c["cmd_rejected_nonfinite"]) >= 3 * 15  # NaN and infinities: counted, zeroed
-    assert int(c["cmd_clamped_peak"]) >= 2 * 15
+    assert int(c["cmd_rejected_nonfinite"]) >= 3 * 5  # NaN and infinities: counted, zeroed
+    assert int(c["cmd_clamped_peak"]) >= 2 * 5
 
 
 def test_killed_controller_zeroes_the_current_within_the_watchdog(bridge, ros_env):
@@ -437,9 +437,12 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
 
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
-    """Real time, 500 Hz, PD on y with the delay lead: the robot keeps hopping (a loose bound:
-    the shared 2-core machine's scheduling shows in the apex; the figures are in the notes)."""
+    """Real time, 500 Hz, PD on y with the delay lead, the emulator corrupting, duplicating and
+    losing frames: the robot keeps hopping (a loose bound: the shared 2-core machine's
+    scheduling shows in the apex; the figures are in the notes), and the bridge drops and
+    counts what the emulator spoiled."""
     board_port, bridge_port = free_port_pair()
+    emu = tmp_path / "emulator.json"
     hw = run_bringup(
         ros_env,
         tmp_path,
@@ -457,7 +460,14 @@ def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
         "3000",
         "--actuation-delay",
         "0.002",
+        f"--emulator-args=--corrupt 0.01 --duplicate 0.01 --loss 0.005 --summary {emu}",
     )
     true = apexes(hw, "apex_clearance_true_m")
     assert len(true) >= 9
     assert min(true.values()) > 0.1 and np.mean(list(true.values())) > 0.2, true
+    faults = json.loads(emu.read_text())
+    link = hw["diagnostics"]["hopper_bridge: link"]["values"]
+    assert faults["tx_corrupted"] > 0 and faults["tx_duplicated"] > 0
+    assert int(link["rx_crc"]) + int(link["rx_malformed"]) > 0
+    assert int(link["rx_duplicate"]) > 0 and int(link["rx_lost"]) > 0
+    assert faults["cmd_rejected"] > 0  # commands it corrupted on the way in were not applied

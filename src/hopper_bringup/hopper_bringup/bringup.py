@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import Parameter as ParamMsg
@@ -135,6 +136,17 @@ class Watcher:
             node.create_subscription(HopState, "ground_truth", self.on_truth, qos_best_effort(100))
             node.create_subscription(HopState, "hop_state", self.on_est, qos_best_effort(100))
         self.apexes = 0
+        self.diagnostics: dict[str, dict] = {}  # newest status per name (1 Hz from each node)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 50)
+
+    def on_diagnostics(self, m: DiagnosticArray):
+        for st in m.status:
+            level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
+            self.diagnostics[st.name] = {
+                "level": level,
+                "message": st.message,
+                "values": {kv.key: kv.value for kv in st.values},
+            }
 
     def on_truth(self, m: HopState):
         t = stamp_to_float(m.header.stamp)
@@ -217,6 +229,7 @@ class Watcher:
                 "touchdown_delays_s": delays,
             },
             "poincare": self.report,
+            "diagnostics": self.diagnostics,
         }
 
     def target_at(self, hop):
