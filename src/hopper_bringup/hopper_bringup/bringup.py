@@ -42,7 +42,7 @@ from hopper_control.controller_node import ensure_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import qos_best_effort, qos_latched, qos_reliable, stamp_to_float
+from hopper_sim.node_util import qos_best_effort, qos_events, qos_latched, stamp_to_float
 
 NODES = {  # process name: (package, executable)
     "sim": ("hopper_sim", "sim_node"),
@@ -130,7 +130,8 @@ class Watcher:
         self._prev_true_domain = None
         self._true_apex: dict[int, float] = {}
         latched = qos_latched()
-        node.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable(200))
+        # Transient local: the estimator keeps its last 200 events for a watcher that joins late.
+        node.create_subscription(HopEvent, "hop_events", self.on_event, qos_events())
         node.create_subscription(PoincareReport, "poincare", self.on_report, latched)
         if evaluate:  # compare the estimator with ground truth (costs two 1 kHz streams)
             node.create_subscription(HopState, "ground_truth", self.on_truth, qos_best_effort(100))

@@ -157,6 +157,7 @@ class PhaseEstimator:
         self.hop_index = 0
         self.t_touchdown: float | None = None
         self._p_prev: float | None = None
+        self._apex_armed = True  # one apex per flight: re-armed at lift-off
         self._t_liftoff: float | None = None
         self._flight_prev: tuple[float, float, float] | None = None  # t, foot height, velocity
 
@@ -217,8 +218,15 @@ class PhaseEstimator:
                 self._flight_prev = (t, zf, m.foot_velocity(self.x[3:]))
         # Apex: total momentum crosses zero going down, in flight.
         p_now = self.model.momentum(self.x[3:])
-        if not self.domain.stance and self._p_prev is not None and self._p_prev > 0 >= p_now:
+        if (
+            self._apex_armed
+            and not self.domain.stance
+            and self._p_prev is not None
+            and self._p_prev > 0 >= p_now
+        ):
+            # Once per flight: a robot held at rest crosses zero momentum with every noise sample.
             events.append(("apex", self.domain, self.domain))
+            self._apex_armed = False
         self._p_prev = p_now
         return self._output(t, u, events)
 
@@ -262,6 +270,7 @@ class PhaseEstimator:
             ev.append(("touchdown", a, b))
         if a.stance and not b.stance:
             self._t_liftoff = t
+            self._apex_armed = True
             ev.append(("liftoff", a, b))
         if a.locked and not b.locked:
             ev.append(("unlock", a, b))

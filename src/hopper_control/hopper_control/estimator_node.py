@@ -3,7 +3,7 @@
 Subscribes: joint_states (sensor_msgs/JointState, best effort), robot_parameters
   (hopper_msgs/HopperParameters, transient local: the model is built from it).
 Publishes:  hop_state (hopper_msgs/HopState, qos_stream), hop_events (hopper_msgs/HopEvent,
-  reliable), /diagnostics.
+  qos_events: reliable, transient local, last 200), /diagnostics.
 Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std_scale,
   vel_std_scale (multipliers of the default measurement noise). The measured subset is taken
   from the first joint_states message (NaN = not measured).
@@ -26,8 +26,8 @@ from hopper_sim.node_util import (
     declare,
     publish_status,
     qos_best_effort,
+    qos_events,
     qos_latched,
-    qos_reliable,
     qos_stream,
     run_node,
     stamp_to_float,
@@ -61,7 +61,7 @@ class EstimatorNode(Node):
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
         self.pub_state = self.create_publisher(HopState, "hop_state", qos_stream())
-        self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_reliable())
+        self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_events())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics)
 

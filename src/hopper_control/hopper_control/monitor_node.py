@@ -56,7 +56,8 @@ class MonitorNode(Node):
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
-        self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
+        # Deep queue: the per-hop peak force and work need every sample, not the newest only.
+        self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort(500))
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics)
 

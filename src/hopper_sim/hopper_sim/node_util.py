@@ -83,6 +83,18 @@ def qos_reliable(depth: int = 50) -> QoSProfile:
     )
 
 
+def qos_events() -> QoSProfile:
+    """Reliable, transient local, keep-last 200: discrete events (hop_events) that a late
+    joiner (a bringup, a monitor started by hand) still gets; volatile subscribers are
+    compatible and see only new ones."""
+    return QoSProfile(
+        depth=200,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy.KEEP_LAST,
+    )
+
+
 def qos_latched() -> QoSProfile:
     """Reliable + transient local, depth 1: parameters and reports a late joiner still gets."""
     return QoSProfile(

@@ -274,3 +274,45 @@ def test_fuzz_parsers_never_accept_a_bad_frame():
     assert all(abs(c) <= 22500 for c in board.applied)
     rejected = sum(core.counters[k] for k in ("rx_malformed", "rx_crc", "rx_version"))
     assert rejected > 0.9 * n
+
+
+def test_emulator_link_injects_the_faults_it_is_asked_for():
+    import socket
+
+    from hopper_sim.emulator import Faults, Link
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(0.2)
+    faults = Faults(loss=0.1, corrupt=0.1, duplicate=0.1, disconnect_at=[1.0], disconnect_for=0.5)
+    link = Link(0, ("127.0.0.1", rx.getsockname()[1]), faults)
+    frames = [sensor(k) for k in range(1, 2001)]
+    got = []
+
+    def drain(timeout):
+        rx.settimeout(timeout)
+        while True:
+            try:
+                got.append(rx.recvfrom(2048)[0])
+            except (TimeoutError, BlockingIOError):
+                return
+
+    for k, f in enumerate(frames):
+        link.send(f, now=0.0, t_run=k * 1e-3)  # t_run 1.0-1.5 s: the link is cut
+        drain(0.0)  # read as they come: the socket buffer holds only a few hundred
+    drain(0.2)
+    link.sock.close()
+    rx.close()
+    c = link.counters
+    assert c["cut"] == 500
+    assert abs(c["tx_lost"] - 150) < 50 and abs(c["tx_corrupted"] - 135) < 50
+    assert len(got) == c["tx"] == 1500 - c["tx_lost"] + c["tx_duplicated"]
+    bad = 0
+    for g in got:
+        try:
+            decode(g)
+        except WireError:
+            bad += 1
+    # Every corrupted frame fails its CRC (a duplicate of one is sent twice).
+    assert c["tx_corrupted"] <= bad <= 2 * c["tx_corrupted"]
+    assert all(g not in frames[1000:1500] for g in got)  # nothing sent during the cut
