@@ -316,3 +316,13 @@ def test_emulator_link_injects_the_faults_it_is_asked_for():
     # Every corrupted frame fails its CRC (a duplicate of one is sent twice).
     assert c["tx_corrupted"] <= bad <= 2 * c["tx_corrupted"]
     assert all(g not in frames[1000:1500] for g in got)  # nothing sent during the cut
+
+
+def test_sensor_dropout_is_counted_and_marked_invalid():
+    core = BridgeCore(P)
+    s = core.receive(sensor(1, flags=F_BODY_OK | F_SPRING_OK), PEER, 0.0)
+    assert s is not None and math.isnan(s.positions[1]) and math.isfinite(s.positions[0])
+    assert core.counters["sensor_dropout"] == 1
+    no_spring = BridgeCore(P, BridgeConfig(spring_sensor=False))
+    assert no_spring.receive(sensor(1, flags=F_BODY_OK | F_MOVER_OK), PEER, 0.0) is not None
+    assert no_spring.counters["sensor_dropout"] == 0  # a board without the sensor
