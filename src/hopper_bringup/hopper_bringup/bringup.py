@@ -293,8 +293,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--actuation-delay",
         type=float,
-        default=0.0,
-        help="controller lead [s] for the sample-to-actuation delay of a real-time graph",
+        help="controller lead [s] for the sample-to-actuation delay "
+        "(default: 0 in lockstep, two control periods in real time, as measured here)",
     )
     ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
     ap.add_argument(
@@ -319,6 +319,10 @@ def main(argv=None) -> int:
     if a.initial_clearance is None:
         a.initial_clearance = a.clearance
     hardware = a.backend == "hardware"
+    if a.actuation_delay is None:
+        emulated_lockstep = "--lockstep" in a.emulator_args.split()
+        realtime = (hardware and not emulated_lockstep) or (not hardware and a.mode == "realtime")
+        a.actuation_delay = 2 * a.control_period if realtime else 0.0
     if hardware:
         a.mode = "realtime"  # a robot has no lockstep
         a.no_evaluate = True  # and no ground truth topic

@@ -57,6 +57,8 @@ class EstimatorNode(Node):
         self.events = 0
         self.predicted = 0  # periods without a sample, bridged by prediction
         self._t_last = None
+        self._last_state = None
+        self.resent = 0  # repeated samples answered without a filter update
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
@@ -76,6 +78,16 @@ class EstimatorNode(Node):
         pos = np.array([msg.position[i] for i in idx])
         vel = np.array([msg.velocity[i] for i in idx]) if msg.velocity else np.full(3, np.nan)
         u = msg.effort[idx[1]] if msg.effort else 0.0
+        t = stamp_to_float(msg.header.stamp)
+        if self._t_last is not None and self._last_state is not None:
+            if abs(t - self._t_last) < 0.25 * self.period:
+                # The same sample again (a lockstep resend): answer it, but do not run the
+                # filter a second period on it (that put the estimate one period ahead).
+                self.pub_state.publish(self._last_state)
+                self.resent += 1
+                return
+            if t < self._t_last:  # time went back (a simulator reset, a board reboot)
+                self.est, self._t_last = None, None
         if self.est is None:
             base = EstimatorConfig()
             cfg = EstimatorConfig(
@@ -94,7 +106,6 @@ class EstimatorNode(Node):
             if not np.isfinite(pos[2]):
                 x0[2] = 0.0
             self.est.reset(x0)
-        t = stamp_to_float(msg.header.stamp)
         u = u if math.isfinite(u) else 0.0
         if self._t_last is not None:
             gap = round((t - self._t_last) / self.period)
@@ -110,10 +121,12 @@ class EstimatorNode(Node):
             self.pub_events.publish(hop_event_msg(kind, a, b, state))
             self.events += 1
         self.pub_state.publish(state)
+        self._last_state = state
 
     def publish_diagnostics(self):
         ok = self.est is not None
         values = {"samples": self.count, "events": self.events, "predicted": self.predicted}
+        values["resent"] = self.resent
         if ok:
             values["domain"] = self.est.domain.label
         publish_status(

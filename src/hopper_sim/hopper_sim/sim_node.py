@@ -84,6 +84,7 @@ class SimulatorNode(Node):
         self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
         self._started = False
         self._ready_since = None
+        self._last_msgs = None  # (clock, joint_states, ground_truth) of the newest sample
         try:
             self.params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
         except ParameterError as e:
@@ -103,6 +104,7 @@ class SimulatorNode(Node):
             "watchdog_zeroed": 0,
             "resent": 0,
             "disabled": 0,
+            "safe_commands": 0,
         }
         self.force = 0.0
         self.k = 0
@@ -158,6 +160,12 @@ class SimulatorNode(Node):
         if not self._started:
             return
         if self.mode == "lockstep":
+            if msg.source == ActuatorCommand.SOURCE_SAFE:
+                # A controller's own safe stop (its wall-clock timeout under load) is not the
+                # answer to this period: hold zero force, step on the next real answer.
+                self.force = 0.0
+                self.counters["safe_commands"] += 1
+                return
             t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
             if abs(t - self.sim_time()) > 0.25 * self.period:
                 self.counters["stale"] += 1
@@ -179,9 +187,15 @@ class SimulatorNode(Node):
                     self._started = True
                     self.publish_state()
             return
-        if time.monotonic() - self._last_pub_wall > self.resend:
+        if time.monotonic() - self._last_pub_wall > self.resend and self._last_msgs:
+            # The very same messages again: a fresh noise draw would change the run.
             self.counters["resent"] += 1
-            self.publish_state()
+            for pub, m in zip(
+                (self.pub_clock, self.pub_js, self.pub_gt), self._last_msgs, strict=True
+            ):
+                if pub is not None:
+                    pub.publish(m)
+            self._last_pub_wall = time.monotonic()
 
     def on_realtime_tick(self):
         if time.monotonic() - self._last_cmd_wall > self.watchdog:
@@ -221,6 +235,7 @@ class SimulatorNode(Node):
     def publish_state(self):
         t = self.sim_time()
         stamp = time_msg(t)
+        c = None
         if self.pub_clock is not None:
             c = Clock()
             c.clock = stamp
@@ -234,7 +249,9 @@ class SimulatorNode(Node):
         js.velocity = vel.tolist()
         js.effort = [0.0, self.force, 0.0]
         self.pub_js.publish(js)
-        self.pub_gt.publish(self.truth_msg(stamp, x))
+        gt = self.truth_msg(stamp, x)
+        self.pub_gt.publish(gt)
+        self._last_msgs = (c, js, gt)
         self._last_pub_wall = time.monotonic()
 
     def truth_msg(self, stamp, x) -> HopState:
