@@ -112,30 +112,27 @@ def ros(ros_env):
     rclpy.shutdown()
 
 
+def start_bridge(env, *params):
+    """A scripted board on a free port pair and a bridge process talking to it."""
+    board_port, bridge_port = free_port_pair()
+    board = ScriptedBoard(board_port, bridge_port)
+    args = [f"peer_port:={board_port}", f"local_port:={bridge_port}", *params]
+    proc = subprocess.Popen(
+        [str(BRIDGE), "--ros-args", *[a for p in args for a in ("-p", p)]], env=env
+    )
+    return board, proc
+
+
 @pytest.fixture
 def bridge(ros_env, ros):
     """A bridge process (configured and active) and the scripted board it talks to."""
-    board_port, bridge_port = free_port_pair()
-    board = ScriptedBoard(board_port, bridge_port)
-    proc = subprocess.Popen(
-        [
-            str(BRIDGE),
-            "--ros-args",
-            "-p",
-            f"peer_port:={board_port}",
-            "-p",
-            f"local_port:={bridge_port}",
-            "-p",
-            "autostart:=true",
-        ],
-        env=ros_env,
-    )
+    board, proc = start_bridge(ros_env, "autostart:=true")
     diags = []
     ros.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
     pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
     assert spin_until(ros, lambda: pub.get_subscription_count() > 0, 20.0)
     assert spin_until(ros, lambda: board.frames, 10.0), "no frames from the bridge"
-    yield {"board": board, "proc": proc, "diags": diags, "pub": pub, "ports": board_port}
+    yield {"board": board, "proc": proc, "diags": diags, "pub": pub}
     board.close()
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -311,19 +308,7 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
 
 
 def test_lifecycle_gates_actuation(ros_env, ros):
-    board_port, bridge_port = free_port_pair()
-    board = ScriptedBoard(board_port, bridge_port)
-    proc = subprocess.Popen(
-        [
-            str(BRIDGE),
-            "--ros-args",
-            "-p",
-            f"peer_port:={board_port}",
-            "-p",
-            f"local_port:={bridge_port}",
-        ],
-        env=ros_env,
-    )
+    board, proc = start_bridge(ros_env)
     try:
         states = []
         ros.create_subscription(JointState, "joint_states", states.append, qos_best_effort(100))

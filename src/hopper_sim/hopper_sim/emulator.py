@@ -90,6 +90,7 @@ class Board:
         self.counters = {"cmd_applied": 0, "cmd_rejected": 0, "cmd_stale": 0, "watchdog": 0}
         self.applied: list[int] = []  # every setpoint applied [mA] (tests check the limits)
         self.apexes: list[dict] = []
+        self.truth_log = None  # an open text file: true apexes as JSON lines
         self.watchdog_tripped = False
         self.last_echo = -1  # sensor sequence the newest applied command answered
         self.sent_at: dict[int, float] = {}  # sensor sequence -> wall time it was sampled
@@ -141,9 +142,11 @@ class Board:
         events = self.sim.advance(force, self.period, record=False)
         for e in events:
             if e.kind == "apex":
-                self.apexes.append(
-                    {"t": e.t, "hop": e.hop, "clearance": self.model.foot_height(e.x_plus[:3])}
-                )
+                apex = {"t": e.t, "hop": e.hop, "clearance": self.model.foot_height(e.x_plus[:3])}
+                self.apexes.append(apex)
+                if self.truth_log is not None:
+                    self.truth_log.write(json.dumps(apex) + "\n")
+                    self.truth_log.flush()
         return events
 
     def sensor_frame(self, stamp_us: int, dropout: int | None = None) -> bytes:
@@ -255,6 +258,7 @@ def run(
     the last sample arrives (its sensor echo), so a run is reproducible whatever the load;
     after 0.2 s without one the period is stepped anyway with the command held.
     """
+    board.truth_log = truth_log
     stop = {"now": False}
 
     def on_signal(*_):
@@ -266,7 +270,6 @@ def run(
     t0 = time.monotonic()
     k = 0
     late = 0
-    logged = 0
     while not stop["now"] and lockstep:
         t_board = t0 + k * board.period
         t_run = time.monotonic() - t0
@@ -283,11 +286,6 @@ def run(
         if not answered:
             late += 1
         board.step()
-        if truth_log is not None and len(board.apexes) > logged:
-            for a in board.apexes[logged:]:
-                truth_log.write(json.dumps(a) + "\n")
-            truth_log.flush()
-            logged = len(board.apexes)
         k += 1
         if duration is not None and k * board.period >= duration:
             break
@@ -308,11 +306,6 @@ def run(
         for data in link.receive(t_run):
             board.on_command(data, time.monotonic())
         board.step()
-        if truth_log is not None and len(board.apexes) > logged:
-            for a in board.apexes[logged:]:
-                truth_log.write(json.dumps(a) + "\n")
-            truth_log.flush()
-            logged = len(board.apexes)
         k += 1
         if duration is not None and t_run >= duration:
             break
