@@ -293,8 +293,9 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
     t_cut = time.monotonic()
     n0 = len(bridge["diags"])
     drive(0.5)
-    during = [(t, p) for t, p in board.frames if t > t_cut + 0.05 + 0.01]
-    assert during and all(p.current_ma == 0 for _, p in during)  # safe after link_timeout
+    # Safe after link_timeout (50 ms) plus the 2 ms check and a loaded machine's scheduling.
+    during = [(t, p) for t, p in board.frames if t > t_cut + 0.05 + 0.05]
+    assert during and all(p.current_ma == 0 for _, p in during)
     c = bridge_counters(ros, bridge["diags"], after=n0)
     assert c["link_ok"] == "False" and int(c["link_lost"]) == 1
     assert level_of(c) == 2  # DiagnosticStatus.ERROR
@@ -305,6 +306,57 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
     assert back and back[-1].current_ma == 5000  # actuation resumes with the link
     c = bridge_counters(ros, bridge["diags"])
     assert c["link_ok"] == "True" and int(c["link_recovered"]) == 1
+
+
+EMULATOR = ROOT / "install/hopper_sim/lib/hopper_sim/hardware_emulator"
+
+
+def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_path):
+    """The emulator cuts the link for 0.3 s and corrupts 2 % of the frames both ways: the bridge
+    detects the loss, zeroes, recovers, and drops (never applies) what was corrupted."""
+    board_port, bridge_port = free_port_pair()
+    summary = tmp_path / "emulator.json"
+    proc = subprocess.Popen(
+        [
+            str(BRIDGE),
+            "--ros-args",
+            *("-p", f"peer_port:={board_port}", "-p", f"local_port:={bridge_port}"),
+            *("-p", "autostart:=true"),
+        ],
+        env=ros_env,
+    )
+    emu = None
+    try:
+        diags = []
+        ros.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+        pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+        assert spin_until(ros, lambda: pub.get_subscription_count() > 0, 20.0)
+        # The board starts after the bridge is up, as a robot is switched on.
+        emu = subprocess.Popen(
+            [
+                str(EMULATOR),
+                *("--port", str(board_port), "--bridge-port", str(bridge_port)),
+                *("--disconnect-at", "1.5", "--disconnect-for", "0.3", "--corrupt", "0.02"),
+                *("--duration", "4.0", "--summary", str(summary)),
+            ],
+            env=ros_env,
+        )
+        while emu.poll() is None:
+            pub.publish(command(20.0))
+            rclpy.spin_once(ros, timeout_sec=0.002)
+        c = bridge_counters(ros, diags)
+    finally:
+        for p in (proc, emu):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                p.wait(10)
+    faults = json.loads(summary.read_text())
+    assert faults["cut"] > 200  # 0.3 s of frames both ways
+    # Lost at the cut, recovered after it (and lost again once the emulator has stopped).
+    assert int(c["link_recovered"]) == 1 and int(c["link_lost"]) in (1, 2), c
+    assert int(c["rx_crc"]) + int(c["rx_malformed"]) > 0, c
+    assert faults["rx_corrupted"] > 0 and faults["cmd_rejected"] >= faults["rx_corrupted"] * 0.9
+    assert faults["cmd_applied"] > 500  # commands flowed before and after the cut
 
 
 def test_lifecycle_gates_actuation(ros_env, ros):

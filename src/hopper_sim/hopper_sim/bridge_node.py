@@ -89,8 +89,14 @@ class BridgeNode(LifecycleNode):
             self.get_logger().error(str(e))
             return TransitionCallbackReturn.FAILURE
         self.params = params
+        try:
+            peer = socket.gethostbyname(self.peer_host)
+        except OSError as e:
+            msg = f"parameter 'peer_host': cannot resolve {self.peer_host!r} ({e})"
+            self.get_logger().error(msg)
+            return TransitionCallbackReturn.FAILURE
         cfg = BridgeConfig(
-            peer_host=socket.gethostbyname(self.peer_host),
+            peer_host=peer,
             peer_port=self.peer_port,
             watchdog_timeout=self.watchdog,
             link_timeout=self.link_timeout,
