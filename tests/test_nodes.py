@@ -3,6 +3,7 @@ the force, out-of-range parameters are refused."""
 
 import math
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -218,3 +219,29 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
     finally:
         stop(ctl)
         stop(sim)
+
+
+def test_a_stalled_node_still_exits_after_sigint(ros_env):
+    """A callback that never returns keeps the spin loop from seeing the stop flag; the
+    shutdown guard ends the process anyway (FORCED_EXIT) instead of leaving it to a kill."""
+    from hopper_sim.node_util import FORCED_EXIT, SHUTDOWN_GRACE
+
+    code = (
+        "import time, rclpy\n"
+        "from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown\n"
+        "init_ros(); n = rclpy.create_node('stalled')\n"
+        "n.create_timer(0.05, lambda: (print('stuck', flush=True), time.sleep(600)))\n"
+        "ex = make_executor(); ex.add_node(n); spin_until_shutdown(ex)\n"
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code], env=ros_env, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert p.stdout.readline().strip() == "stuck"
+        t0 = time.monotonic()
+        p.send_signal(2)
+        assert p.wait(SHUTDOWN_GRACE + 10) == FORCED_EXIT
+        assert time.monotonic() - t0 >= SHUTDOWN_GRACE - 0.5
+    finally:
+        if p.poll() is None:
+            p.kill()

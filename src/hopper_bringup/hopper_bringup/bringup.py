@@ -42,7 +42,13 @@ from hopper_control.controller_node import ensure_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import qos_best_effort, qos_events, qos_latched, stamp_to_float
+from hopper_sim.node_util import (
+    FORCED_EXIT,
+    qos_best_effort,
+    qos_events,
+    qos_latched,
+    stamp_to_float,
+)
 
 NODES = {  # process name: (package, executable)
     "sim": ("hopper_sim", "sim_node"),
@@ -487,7 +493,12 @@ def main(argv=None) -> int:
                 codes["recorder"] = "killed"
         node.destroy_node()
         rclpy.try_shutdown()
-    failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}
+    # A node that had to force its exit after the run (a stalled executor at shutdown, see
+    # node_util) is reported, not counted as a failed run.
+    forced = sorted(n for n, c in codes.items() if c == FORCED_EXIT)
+    if forced:
+        print(f"bringup: warning: forced exit at shutdown: {forced}", file=sys.stderr)
+    failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, FORCED_EXIT)}
     if truth_log is not None and truth_log.exists():  # the emulator's true apexes
         for line in truth_log.read_text().splitlines():
             apex = json.loads(line)
@@ -502,6 +513,7 @@ def main(argv=None) -> int:
         hops_requested=a.hops,
         wall_s=wall,
         exit_codes=codes,
+        forced_exits=forced,
         ok=ok and not failed,
     )
     print(f"{'hop':>4} {'apex true [m]':>14} {'apex est [m]':>13} {'target':>7} {'peak F [N]':>11}")

@@ -4,7 +4,11 @@ cleanly on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
+import threading
+import time
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -141,11 +145,35 @@ def _request_stop(*_):
     _STOP.append(1)
 
 
+FORCED_EXIT = 75  # exit code of a node whose shutdown stalled (see _shutdown_guard)
+SHUTDOWN_GRACE = 6.0  # [s]
+
+
+def _shutdown_guard():
+    """A rare stall of the executor (seen once in a CI run: a node did not end within 10 s of
+    SIGINT) would keep the Python-level handler from ever running. The C-level handler still
+    writes the signal to the wakeup fd; this thread sees it and, if the process has not ended
+    SHUTDOWN_GRACE seconds later, ends it with FORCED_EXIT and says so."""
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    signal.set_wakeup_fd(w)
+
+    def watch():
+        os.read(r, 1)
+        time.sleep(SHUTDOWN_GRACE)
+        sys.stderr.write(f"shutdown stalled for {SHUTDOWN_GRACE} s: forced exit\n")
+        sys.stderr.flush()
+        os._exit(FORCED_EXIT)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def spin_until_shutdown(ex):
     """Spin until SIGINT/SIGTERM. spin_once in a loop: EventsExecutor.spin() was seen to stall
     after a few timer callbacks in these wheels, spin_once does not."""
     signal.signal(signal.SIGTERM, _request_stop)
     signal.signal(signal.SIGINT, _request_stop)
+    _shutdown_guard()
     try:
         while rclpy.ok() and not _STOP:
             ex.spin_once(timeout_sec=0.1)
