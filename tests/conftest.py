@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import rclpy
 
 HELPERS = Path(__file__).parent / "helpers"
 sys.path.insert(0, str(HELPERS))
@@ -32,3 +33,13 @@ def ros_env():
         os.environ.pop("ROS_DOMAIN_ID", None)
     else:
         os.environ["ROS_DOMAIN_ID"] = old
+
+
+@pytest.fixture
+def ros(ros_env):
+    """An rclpy node of the test itself, in the test's DDS domain."""
+    rclpy.init()
+    node = rclpy.create_node("system_test")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()

@@ -19,6 +19,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
+from rosutil import spin_until
 from sensor_msgs.msg import JointState
 
 from hopper_description.parameters import default_params
@@ -103,15 +104,6 @@ class ScriptedBoard:
         self.sock.close()
 
 
-@pytest.fixture
-def ros(ros_env):
-    rclpy.init()
-    node = rclpy.create_node("hardware_test")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
-
-
 def start_bridge(env, *params):
     """A scripted board on a free port pair and a bridge process talking to it."""
     board_port, bridge_port = free_port_pair()
@@ -140,13 +132,6 @@ def bridge(ros_env, ros):
             proc.wait(10)
         except subprocess.TimeoutExpired:
             proc.kill()
-
-
-def spin_until(node, cond, timeout=10.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end and not cond():
-        rclpy.spin_once(node, timeout_sec=0.01)
-    return bool(cond())
 
 
 def command(force, mode=ActuatorCommand.MODE_FORCE):
@@ -436,6 +421,19 @@ def run_bringup(env, tmp_path, name, *args):
     return json.loads(out.read_text())
 
 
+def hardware_backend() -> list[str]:
+    """Bringup options of the hardware backend on a free port pair (no clash between runs)."""
+    board_port, bridge_port = free_port_pair()
+    return [
+        "--backend",
+        "hardware",
+        "--board-port",
+        str(board_port),
+        "--bridge-port",
+        str(bridge_port),
+    ]
+
+
 def apexes(summary, key):
     return {h["hop"]: h[key] for h in summary["hops"] if h["hop"] > 0 and h[key] is not None}
 
@@ -443,21 +441,9 @@ def apexes(summary, key):
 def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
     """Same estimator, controller and monitor; the backend swapped. Both lockstep (reproducible
     on a loaded machine); the board measures positions only, so does the simulator here."""
-    board_port, bridge_port = free_port_pair()
     env = dict(ros_env)
     sim = run_bringup(env, tmp_path, "sim", "--sensor-set", "positions")
-    hw = run_bringup(
-        env,
-        tmp_path,
-        "hw",
-        "--backend",
-        "hardware",
-        "--board-port",
-        str(board_port),
-        "--bridge-port",
-        str(bridge_port),
-        "--emulator-args=--lockstep",
-    )
+    hw = run_bringup(env, tmp_path, "hw", *hardware_backend(), "--emulator-args=--lockstep")
     assert hw["backend"] == "hardware" and set(hw["exit_codes"]) == {"sim", "emulator"}
     est_sim, est_hw = apexes(sim, "apex_clearance_est_m"), apexes(hw, "apex_clearance_est_m")
     true_hw = apexes(hw, "apex_clearance_true_m")
@@ -484,18 +470,12 @@ def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
     losing frames: the robot keeps hopping (a loose bound: the shared 2-core machine's
     scheduling shows in the apex; the figures are in the notes), and the bridge drops and
     counts what the emulator spoiled."""
-    board_port, bridge_port = free_port_pair()
     emu = tmp_path / "emulator.json"
     hw = run_bringup(
         ros_env,
         tmp_path,
         "rt",
-        "--backend",
-        "hardware",
-        "--board-port",
-        str(board_port),
-        "--bridge-port",
-        str(bridge_port),
+        *hardware_backend(),
         "--control-period",
         "0.002",
         "--pd",

@@ -7,11 +7,11 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rosutil import spin_until
 
 from hopper_msgs.msg import ActuatorCommand, HopState
 from hopper_sim.node_util import qos_best_effort, stamp_to_float
@@ -19,22 +19,6 @@ from hopper_sim.node_util import qos_best_effort, stamp_to_float
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "install/hopper_sim/lib/hopper_sim/sim_node"
 MONITOR = ROOT / "install/hopper_control/lib/hopper_control/monitor_node"
-
-
-@pytest.fixture
-def ros(ros_env):
-    rclpy.init()
-    node = rclpy.create_node("node_test")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
-
-
-def spin_until(node, cond, timeout=10.0):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end and not cond():
-        rclpy.spin_once(node, timeout_sec=0.02)
-    return cond()
 
 
 def start(exe, env, *params):
