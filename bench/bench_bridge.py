@@ -31,11 +31,11 @@ import rclpy
 from sensor_msgs.msg import JointState
 
 from hopper_msgs.msg import ActuatorCommand
-from hopper_sim.node_util import make_executor, qos_best_effort
+from hopper_ros.node_util import make_executor, qos_best_effort
 
 ROOT = Path(__file__).resolve().parents[1]
-EMULATOR = ROOT / "install/hopper_sim/lib/hopper_sim/hardware_emulator"
-BRIDGE = ROOT / "install/hopper_sim/lib/hopper_sim/bridge_node"
+EMULATOR = ROOT / "install/hopper_sim/lib/hopper_hardware/hardware_emulator"
+BRIDGE = ROOT / "install/hopper_sim/lib/hopper_hardware/bridge_node"
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 
 UDP_ECHO = """

@@ -29,7 +29,7 @@ import rclpy
 from sensor_msgs.msg import JointState
 
 from hopper_msgs.msg import ActuatorCommand, HopState
-from hopper_sim.node_util import make_executor, qos_best_effort, stamp_to_float
+from hopper_ros.node_util import make_executor, qos_best_effort, stamp_to_float
 
 ROOT = Path(__file__).resolve().parents[1]
 LIB = ROOT / "install"
@@ -37,7 +37,7 @@ LIB = ROOT / "install"
 ECHO = """
 import rclpy
 from sensor_msgs.msg import JointState
-from hopper_sim.node_util import make_executor, qos_best_effort, spin_until_shutdown, init_ros
+from hopper_ros.node_util import make_executor, qos_best_effort, spin_until_shutdown, init_ros
 init_ros()
 n = rclpy.create_node("echo")
 pub = n.create_publisher(JointState, "pong", qos_best_effort())

@@ -14,10 +14,10 @@ import json
 import statistics
 import time
 
-from hopper_control.optimizer import solve_hop
-from hopper_control.reproduce import CLEARANCES, solve_series
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
+from hopper_planning.optimizer import solve_hop
+from hopper_planning.reproduce import CLEARANCES, solve_series
 
 
 def main():

@@ -23,9 +23,7 @@ from rosutil import spin_until
 from sensor_msgs.msg import JointState
 
 from hopper_description.parameters import default_params
-from hopper_msgs.msg import ActuatorCommand
-from hopper_sim.node_util import qos_best_effort, qos_reliable
-from hopper_sim.wire import (
+from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
     F_BODY_OK,
@@ -35,9 +33,11 @@ from hopper_sim.wire import (
     decode,
     encode_sensor,
 )
+from hopper_msgs.msg import ActuatorCommand
+from hopper_ros.node_util import qos_best_effort, qos_reliable
 
 ROOT = Path(__file__).resolve().parents[1]
-BRIDGE = ROOT / "install/hopper_sim/lib/hopper_sim/bridge_node"
+BRIDGE = ROOT / "install/hopper_sim/lib/hopper_hardware/bridge_node"
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 P = default_params("double")
 RES = P.enc_body_resolution
@@ -181,7 +181,7 @@ def test_killed_controller_zeroes_the_current_within_the_watchdog(bridge, ros_en
             "-c",
             "import rclpy, time\n"
             "from hopper_msgs.msg import ActuatorCommand\n"
-            "from hopper_sim.node_util import qos_best_effort\n"
+            "from hopper_ros.node_util import qos_best_effort\n"
             "rclpy.init(); n = rclpy.create_node('fake_controller')\n"
             "p = n.create_publisher(ActuatorCommand, 'actuator/command', qos_best_effort())\n"
             "while True:\n"
@@ -296,7 +296,7 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
     assert c["link_ok"] == "True" and int(c["link_recovered"]) >= 1
 
 
-EMULATOR = ROOT / "install/hopper_sim/lib/hopper_sim/hardware_emulator"
+EMULATOR = ROOT / "install/hopper_sim/lib/hopper_hardware/hardware_emulator"
 
 
 def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_path):

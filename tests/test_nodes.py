@@ -14,7 +14,7 @@ from rcl_interfaces.srv import SetParameters
 from rosutil import spin_until
 
 from hopper_msgs.msg import ActuatorCommand, HopState
-from hopper_sim.node_util import qos_best_effort, stamp_to_float
+from hopper_ros.node_util import qos_best_effort, stamp_to_float
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "install/hopper_sim/lib/hopper_sim/sim_node"
@@ -208,11 +208,11 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
 def test_a_stalled_node_still_exits_after_sigint(ros_env):
     """A callback that never returns keeps the spin loop from seeing the stop flag; the
     shutdown guard ends the process anyway (FORCED_EXIT) instead of leaving it to a kill."""
-    from hopper_sim.node_util import FORCED_EXIT, SHUTDOWN_GRACE
+    from hopper_ros.node_util import FORCED_EXIT, SHUTDOWN_GRACE
 
     code = (
         "import time, rclpy\n"
-        "from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown\n"
+        "from hopper_ros.node_util import init_ros, make_executor, spin_until_shutdown\n"
         "init_ros(); n = rclpy.create_node('stalled')\n"
         "n.create_timer(0.05, lambda: (print('stuck', flush=True), time.sleep(600)))\n"
         "ex = make_executor(); ex.add_node(n); spin_until_shutdown(ex)\n"

@@ -1,4 +1,4 @@
-"""The five packages are valid ROS 2 packages and install their executables the ROS way."""
+"""The packages are valid ROS 2 packages and install their executables the ROS way."""
 
 import configparser
 import os
@@ -8,7 +8,16 @@ import pytest
 from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ["hopper_description", "hopper_sim", "hopper_control", "hopper_msgs", "hopper_bringup"]
+PACKAGES = [
+    "hopper_description",
+    "hopper_ros",
+    "hopper_sim",
+    "hopper_hardware",
+    "hopper_control",
+    "hopper_planning",
+    "hopper_msgs",
+    "hopper_bringup",
+]
 PYTHON_PACKAGES = [p for p in PACKAGES if p != "hopper_msgs"]
 
 

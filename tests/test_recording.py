@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from hopper_bringup.recorder import hopper_typestore
+from hopper_bringup.record import hopper_typestore
 
 ROOT = Path(__file__).resolve().parents[1]
 ANALYZE = ROOT / "install/hopper_bringup/lib/hopper_bringup/analyze_bag"

@@ -6,7 +6,7 @@ package_name = "hopper_bringup"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -18,13 +18,13 @@ setup(
     zip_safe=True,
     maintainer="Hopper suite developers",
     maintainer_email="hopper-suite@example.com",
-    description=("Bringup script starting a whole hopper graph, and rosbag recording."),
+    description="Bringup of a whole hopper graph",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "bringup = hopper_bringup.bringup:main",
             "composed = hopper_bringup.composed:main",
-            "record = hopper_bringup.recorder:main",
+            "record = hopper_bringup.record:main",
             "analyze_bag = hopper_bringup.analyze_bag:main",
             "drop_test = hopper_bringup.drop_test:main",
             "identify = hopper_bringup.identify:main",

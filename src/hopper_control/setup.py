@@ -6,7 +6,7 @@ package_name = "hopper_control"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -18,18 +18,13 @@ setup(
     zip_safe=True,
     maintainer="Hopper suite developers",
     maintainer_email="hopper-suite@example.com",
-    description=(
-        "Phase estimator, trajectory playback/PD controller, Poincare monitor "
-        "and trajectory optimizer of the hopper."
-    ),
+    description="Phase estimator, playback/PD controller and Poincare monitor of the hopper",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "estimator_node = hopper_control.estimator_node:main",
             "controller_node = hopper_control.controller_node:main",
             "monitor_node = hopper_control.monitor_node:main",
-            "reproduce = hopper_control.reproduce:main",
-            "playback = hopper_control.playback_cli:main",
         ],
     },
 )

@@ -6,7 +6,7 @@ package_name = "hopper_description"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -18,10 +18,7 @@ setup(
     zip_safe=True,
     maintainer="Hopper suite developers",
     maintainer_email="hopper-suite@example.com",
-    description=(
-        "Parameters, validation and the hybrid model of the moving-mass hopper "
-        "with parallel elasticity (one source of truth)."
-    ),
+    description="Parameters and hybrid model of the hopper (ROS-free)",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

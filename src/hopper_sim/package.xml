@@ -2,20 +2,18 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hopper_sim</name>
-  <version>0.1.0</version>
-  <description>Hybrid-dynamics simulator core and node, hardware bridge and emulator of the moving-mass hopper.</description>
+  <version>0.2.0</version>
+  <description>Exact hybrid simulator of the moving-mass hopper (ROS-free core) and the simulator node, the simulation side of the robot interface.</description>
   <maintainer email="hopper-suite@example.com">Hopper suite developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>hopper_msgs</exec_depend>
   <exec_depend>hopper_description</exec_depend>
+  <exec_depend>hopper_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -6,7 +6,7 @@ package_name = "hopper_sim"
 
 setup(
     name=package_name,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -18,17 +18,12 @@ setup(
     zip_safe=True,
     maintainer="Hopper suite developers",
     maintainer_email="hopper-suite@example.com",
-    description=(
-        "Hybrid-dynamics simulator core and node, hardware bridge and emulator "
-        "of the moving-mass hopper."
-    ),
+    description="Exact hybrid simulator of the moving-mass hopper",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "sim_node = hopper_sim.sim_node:main",
-            "simulate = hopper_sim.simulate_cli:main",
-            "bridge_node = hopper_sim.bridge_node:main",
-            "hardware_emulator = hopper_sim.emulator:main",
+            "simulate = hopper_sim.simulate:main",
         ],
     },
 )

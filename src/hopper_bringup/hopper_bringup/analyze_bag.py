@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
-from .recorder import hopper_typestore
+from .record import hopper_typestore
 
 TOUCHDOWN, LIFTOFF, APEX = 1, 2, 5
 

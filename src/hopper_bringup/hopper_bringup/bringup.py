@@ -38,11 +38,11 @@ from rcl_interfaces.msg import Parameter as ParamMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from hopper_control.controller_node import ensure_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import (
+from hopper_planning.optimize import ensure_trajectory
+from hopper_ros.node_util import (
     FORCED_EXIT,
     qos_best_effort,
     qos_events,
@@ -56,7 +56,7 @@ NODES = {  # process name: (package, executable)
     "controller": ("hopper_control", "controller_node"),
     "monitor": ("hopper_control", "monitor_node"),
 }
-BRIDGE = ("hopper_sim", "bridge_node")
+BRIDGE = ("hopper_hardware", "bridge_node")
 
 
 def executable(pkg: str, exe: str) -> list[str]:
@@ -69,11 +69,7 @@ def executable(pkg: str, exe: str) -> list[str]:
             return [str(path)]
     except Exception:
         pass
-    module = {
-        "sim_node": "hopper_sim.sim_node",
-        "bridge_node": "hopper_sim.bridge_node",
-        "hardware_emulator": "hopper_sim.emulator",
-    }.get(exe, f"hopper_control.{exe}")
+    module = f"{pkg}.{exe}"
     return [sys.executable, "-m", module]
 
 
@@ -366,7 +362,7 @@ def main(argv=None) -> int:
         truth_log.parent.mkdir(parents=True, exist_ok=True)
         procs["emulator"] = subprocess.Popen(
             [
-                *executable("hopper_sim", "hardware_emulator"),
+                *executable("hopper_hardware", "hardware_emulator"),
                 "--model",
                 a.model,
                 "--port",

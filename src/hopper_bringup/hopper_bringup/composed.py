@@ -14,8 +14,8 @@ import rclpy
 from hopper_control.controller_node import ControllerNode
 from hopper_control.estimator_node import EstimatorNode
 from hopper_control.monitor_node import MonitorNode
-from hopper_sim.bridge_node import BridgeNode
-from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown
+from hopper_hardware.bridge_node import BridgeNode
+from hopper_ros.node_util import init_ros, make_executor, spin_until_shutdown
 from hopper_sim.sim_node import SimulatorNode
 
 CLASSES = {

@@ -3,7 +3,7 @@
     identify --bags runs/drops/drop_0.100 runs/drops/drop_0.200 --out runs/fit [--start p.yaml]
 
 Reads joint_states (measured positions) and robot_parameters from each bag, fits the hybrid
-simulator to the positions (hopper_control.identification), and writes ``fit.json`` (values,
+simulator to the positions (hopper_planning.identification), and writes ``fit.json`` (values,
 95 % confidence half-widths, residuals), ``fitted.yaml`` (a complete parameter file) and
 ``fit.png`` (measured against fitted body height). ``--start`` gives the starting values (e.g.
 the manufacturer's stiffnesses); by default the bag's own parameters.
@@ -20,12 +20,12 @@ import numpy as np
 import yaml
 from rosbags.rosbag2 import Reader
 
-from hopper_control.identification import FITTED, Drop, fit_drops
 from hopper_description.parameters import load_params
-from hopper_description.ros_conversions import params_from_msg
+from hopper_planning.identification import FITTED, Drop, fit_drops
+from hopper_ros.ros_conversions import params_from_msg
 
 from .analyze_bag import BagError, stamp
-from .recorder import hopper_typestore
+from .record import hopper_typestore
 
 JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
 

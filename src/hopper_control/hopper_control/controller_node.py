@@ -5,8 +5,9 @@ Subscribes: hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_ms
   reliable: the apex switches a pending target), robot_parameters (transient local).
 Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped with the
   hop_state it answers), /diagnostics.
-Parameters: trajectory_dir (files <model>_<clearance>.npz; a missing one is optimized and
-  saved), clearance [m] (settable at run time: switches at the next apex), kp [N/m], kd
+Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; the node
+  never optimizes), clearance [m] (settable at run time: switches at the next apex if its
+  file exists), kp [N/m], kd
   [N s/m] (PD on y, settable), lock_pulse_force [N], lock_pulse_duration [s],
   hop_state_timeout [s] (no hop_state for longer: motor disabled), control_period [s],
   mode (playback | zero: zero current, for drop tests).
@@ -16,7 +17,6 @@ Services:   load_trajectory (hopper_msgs/LoadTrajectory): play another file from
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -24,10 +24,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hopper_description.model import HopperModel
-from hopper_description.ros_conversions import params_from_msg
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import LoadTrajectory
-from hopper_sim.node_util import (
+from hopper_ros.node_util import (
     declare,
     publish_status,
     qos_best_effort,
@@ -37,31 +36,10 @@ from hopper_sim.node_util import (
     refuse,
     run_node,
 )
+from hopper_ros.ros_conversions import params_from_msg
 
 from .controller import SOURCE_SAFE, ControllerConfig, PlaybackController
-from .optimizer import solve_best
-from .trajectory_file import load_trajectory, save_trajectory
-
-
-def trajectory_path(directory: Path, model: str, clearance: float) -> Path:
-    return Path(directory) / f"{model}_{clearance:.2f}.npz"
-
-
-def ensure_trajectory(directory, model: HopperModel, clearance: float, log=print) -> Path:
-    """The trajectory file for the model and clearance, optimized and saved if missing or made
-    for other parameters."""
-    path = trajectory_path(directory, model.params.model, clearance)
-    if path.exists():
-        try:
-            load_trajectory(path, model.params)
-            return path
-        except ValueError:
-            log(f"{path} was made for other parameters: optimizing again")
-    Path(directory).mkdir(parents=True, exist_ok=True)
-    hop = solve_best(model, clearance)
-    save_trajectory(path, hop, model)
-    log(f"optimized {hop.summary()} -> {path}")
-    return path
+from .trajectory_file import load_trajectory, trajectory_path
 
 
 class ControllerNode(Node):
@@ -126,8 +104,13 @@ class ControllerNode(Node):
         self.model = HopperModel(params_from_msg(msg))
         if self.mode == "zero":
             return
-        path = ensure_trajectory(self.dir, self.model, self.clearance, self.log)
-        self.ctl = PlaybackController(load_trajectory(path, self.model.params), self.cfg)
+        path = trajectory_path(self.dir, self.model.params.model, self.clearance)
+        try:
+            tf = load_trajectory(path, self.model.params)
+        except Exception as e:
+            self.get_logger().error(f"{e}; make it with `optimize` (hopper_planning)")
+            return
+        self.ctl = PlaybackController(tf, self.cfg)
         self.log(f"playing {path}")
 
     def on_set_parameters(self, params):
@@ -135,8 +118,10 @@ class ControllerNode(Node):
             if p.name == "clearance":
                 if self.model is None:
                     return refuse("no robot_parameters yet")
+                if self.ctl is None:
+                    return refuse("no trajectory playing")
                 try:
-                    path = ensure_trajectory(self.dir, self.model, p.value, self.log)
+                    path = trajectory_path(self.dir, self.model.params.model, p.value)
                     tf = load_trajectory(path, self.model.params)
                 except Exception as e:
                     return refuse(f"clearance {p.value} m: {e}")

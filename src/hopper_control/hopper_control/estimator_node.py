@@ -20,9 +20,8 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from hopper_description.model import HopperModel
-from hopper_description.ros_conversions import params_from_msg
 from hopper_msgs.msg import HopEvent, HopperParameters, HopState
-from hopper_sim.node_util import (
+from hopper_ros.node_util import (
     declare,
     publish_status,
     qos_best_effort,
@@ -32,6 +31,7 @@ from hopper_sim.node_util import (
     run_node,
     stamp_to_float,
 )
+from hopper_ros.ros_conversions import params_from_msg
 
 from .estimator import EstimatorConfig, PhaseEstimator
 from .ros_conversions import hop_event_msg, hop_state_msg

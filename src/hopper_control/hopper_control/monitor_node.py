@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
-from hopper_sim.node_util import (
+from hopper_ros.node_util import (
     declare,
     publish_status,
     qos_best_effort,

@@ -19,10 +19,15 @@ import numpy as np
 from hopper_description.model import Domain, HopperModel
 from hopper_description.parameters import HopperParams
 
-from .optimizer import OptimalHop, PhaseSolution
+from .optimal_hop import OptimalHop, PhaseSolution
 
 FORMAT = "hopper_trajectory"
 VERSION = 1
+
+
+def trajectory_path(directory: str | Path, model: str, clearance: float) -> Path:
+    """Where the trajectory of a model and foot clearance [m] lives: ``<model>_<H>.npz``."""
+    return Path(directory) / f"{model}_{clearance:.2f}.npz"
 
 
 class TrajectoryFileError(ValueError):
@@ -64,10 +69,8 @@ class TrajectoryFile:
 
 
 def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step: float = 2.5e-4):
-    from .analysis import playback_for
-
-    pb, tau_apex = playback_for(model, hop, step=step)
     hold = hop.hold_force(model)
+    tau, u, y_ref, yd_ref, tau_apex = hop.playback_profile(model, step, hold=hold)
     ph = hop.phases
     np.savez_compressed(
         path,
@@ -81,10 +84,10 @@ def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step:
         f_max=hop.f_max,
         solver=json.dumps(hop.solver),
         step=step,
-        tau=np.arange(len(pb.forces)) * step,
-        u=pb.forces,
-        y_ref=pb.y_ref,
-        yd_ref=pb.yd_ref,
+        tau=tau,
+        u=u,
+        y_ref=y_ref,
+        yd_ref=yd_ref,
         tau_apex=tau_apex,
         hold_force=hold,
         apex_state=hop.apex_state,

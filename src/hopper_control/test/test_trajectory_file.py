@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from hopper_control.optimizer import solve_hop
 from hopper_control.trajectory_file import (
     ParameterMismatchWarning,
     TrajectoryFileError,
@@ -12,6 +11,7 @@ from hopper_control.trajectory_file import (
 )
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
+from hopper_planning.optimizer import solve_hop
 
 
 @pytest.fixture(scope="module")

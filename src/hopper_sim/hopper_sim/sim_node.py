@@ -39,11 +39,9 @@ from sensor_msgs.msg import JointState
 
 from hopper_description.model import Domain, HopperModel
 from hopper_description.parameters import ParameterError, default_params, load_params
-from hopper_description.ros_conversions import params_to_msg
 from hopper_msgs.msg import ActuatorCommand, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
-from hopper_sim.hybrid import HybridSimulator, apex_state
-from hopper_sim.node_util import (
+from hopper_ros.node_util import (
     declare,
     qos_best_effort,
     qos_latched,
@@ -51,6 +49,8 @@ from hopper_sim.node_util import (
     run_node,
     time_msg,
 )
+from hopper_ros.ros_conversions import params_to_msg
+from hopper_sim.hybrid import HybridSimulator, apex_state
 from hopper_sim.sensors import SENSOR_SETS, SensorConfig, SensorModel
 
 JOINTS = ["body_height", "mover_deflection", "spring_deflection"]

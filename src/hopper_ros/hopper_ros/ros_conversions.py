@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
+from hopper_description.parameters import NAMES, HopperParams, params_from_dict
 from hopper_msgs.msg import HopperParameters
-
-from .parameters import NAMES, HopperParams, params_from_dict
 
 
 def params_to_msg(p: HopperParams) -> HopperParameters:

@@ -30,8 +30,7 @@ import numpy as np
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
-from hopper_sim.hybrid import HybridSimulator, apex_state
-from hopper_sim.wire import (
+from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
     F_BODY_OK,
@@ -47,6 +46,7 @@ from hopper_sim.wire import (
     encode_sensor,
     seq_newer,
 )
+from hopper_sim.hybrid import HybridSimulator, apex_state
 
 
 @dataclass

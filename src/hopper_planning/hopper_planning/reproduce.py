@@ -17,12 +17,12 @@ import sys
 import time
 from pathlib import Path
 
+from hopper_control.trajectory_file import save_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 
 from . import analysis
 from .optimizer import CYCLES, PAPER_CYCLE, OptimizationError, guess_from, solve_best, solve_hop
-from .trajectory_file import save_trajectory
 
 CLEARANCES = (0.1, 0.2, 0.3, 0.4, 0.5)
 PAPER_TABLE = {  # H_f: (F_max, eta_mech, eta_elec) single, then double (paper Table I)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from hopper_sim.simulate_cli import main
+from hopper_sim.simulate import main
 
 
 def test_simulate_writes_trajectory_and_plot(tmp_path, capsys):

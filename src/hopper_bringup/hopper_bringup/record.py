@@ -23,7 +23,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hopper_sim.node_util import init_ros, make_executor, spin_until_shutdown
+from hopper_ros.node_util import init_ros, make_executor, spin_until_shutdown
 
 # topic: (ROS type, latched)
 SUITE_TOPICS = {

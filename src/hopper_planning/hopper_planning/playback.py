@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from hopper_control.trajectory_file import TrajectoryFileError, load_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_sim.hybrid import HybridSimulator
-from hopper_sim.simulate_cli import plot, write_outputs
+from hopper_sim.simulate import plot, write_outputs
 
 from .analysis import playback_for
-from .trajectory_file import TrajectoryFileError, load_trajectory
 
 
 def main(argv=None) -> int:

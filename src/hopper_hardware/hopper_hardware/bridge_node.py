@@ -39,11 +39,11 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from hopper_description.parameters import ParameterError, default_params, load_params
-from hopper_description.ros_conversions import params_to_msg
+from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
+from hopper_hardware.wire import F_ENABLED
 from hopper_msgs.msg import ActuatorCommand
-from hopper_sim.bridge_core import BridgeConfig, BridgeCore
-from hopper_sim.node_util import declare, init_ros, qos_best_effort, qos_latched, qos_stream
-from hopper_sim.wire import F_ENABLED
+from hopper_ros.node_util import declare, init_ros, qos_best_effort, qos_latched, qos_stream
+from hopper_ros.ros_conversions import params_to_msg
 
 JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
 NAN3 = [math.nan] * 3
@@ -271,7 +271,7 @@ class BridgeNode(LifecycleNode):
 def main(args=None):
     import signal
 
-    from hopper_sim.node_util import make_executor
+    from hopper_ros.node_util import make_executor
 
     init_ros(args)
     stop = []

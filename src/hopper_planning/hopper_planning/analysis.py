@@ -17,10 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hopper_control.optimal_hop import OptimalHop
 from hopper_description.model import HopperModel
 from hopper_sim.hybrid import HybridSimulator, Playback, ZeroOrderHold
-
-from .optimizer import OptimalHop
 
 SECTION_FREE = ("z_b", "y", "delta", "yd", "deltad")
 SECTION_LOCKED = ("z_b", "delta", "deltad")

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from hopper_description.parameters import default_params
-from hopper_sim.bridge_core import BridgeConfig, BridgeCore, ThermalModel
-from hopper_sim.emulator import Board
-from hopper_sim.wire import (
+from hopper_hardware.bridge_core import BridgeConfig, BridgeCore, ThermalModel
+from hopper_hardware.hardware_emulator import Board
+from hopper_hardware.wire import (
     C_ENABLE,
     COMMAND_SIZE,
     F_BODY_OK,
@@ -279,7 +279,7 @@ def test_fuzz_parsers_never_accept_a_bad_frame():
 def test_emulator_link_injects_the_faults_it_is_asked_for():
     import socket
 
-    from hopper_sim.emulator import Faults, Link
+    from hopper_hardware.hardware_emulator import Faults, Link
 
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hopper_sim.wire import (
+from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
     F_BODY_OK,

@@ -6,11 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from hopper_control import analysis
-from hopper_control.optimizer import CYCLES, OptimizationError, solve_hop
-from hopper_control.reproduce import CLEARANCES, PD_GAINS, main, solve_series
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
+from hopper_planning import analysis
+from hopper_planning.optimizer import CYCLES, OptimizationError, solve_hop
+from hopper_planning.reproduce import CLEARANCES, PD_GAINS, main, solve_series
 
 
 @pytest.fixture(scope="module")
