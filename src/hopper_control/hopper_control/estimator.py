@@ -88,7 +88,7 @@ class PhaseEstimator:
         for d in DOMAINS:
             Ab, Lb = model.augmented_flow(d)
             E = scipy.linalg.expm(Ab * h)
-            T, t0 = self._projector(d)
+            T, t0 = model.domain_projection(d)
             F = E[:6, :6] @ T  # project onto the domain, then flow one period
             g_u = E[:6, 6]
             g_0 = E[:6, 8] + E[:6, :6] @ t0
@@ -121,32 +121,14 @@ class PhaseEstimator:
             Lpad[i, : len(Lb)] = Lb
             Lmask[i, : len(Lb)] = True
         self._Lpad, self._Lmask = Lpad, Lmask
-        l_leg, y_s = model.params.l_leg, model.params.y_stroke
-        self._foot_free = np.array([GROUND not in contacts_of(d) for d in ds])
-        self._stop_free = np.array([STOP not in contacts_of(d) for d in ds])
-        self._bottom_free = np.array([BOTTOM not in contacts_of(d) for d in ds])
-        self._l_leg, self._y_stroke = l_leg, y_s
+        # Gaps of ground, stop and bottom as one affine map of q; a contact a domain leaves
+        # open is penalized when its gap is closed beyond a tolerance (penetration).
+        cs = [model.contacts[c] for c in (GROUND, STOP, BOTTOM)]
+        self._gap_rows = np.array([c.row for c in cs]).T
+        self._gap_offsets = np.array([c.offset for c in cs])
+        self._gap_open = np.array([[c.name not in contacts_of(d) for c in cs] for d in ds])
+        self._gap_tol = np.array([2e-3, 2e-4, 2e-4])  # [m]
         self.reset()
-
-    def _projector(self, d: Domain):
-        """Affine map ``x -> T x + t0`` onto the domain's contacts: positions onto the closed
-        contacts, velocities by the plastic reset map (the impact)."""
-        m = self.model
-        T = np.eye(6)
-        t0 = np.zeros(6)
-        for c in contacts_of(d):
-            if c == GROUND:
-                T[2, :] = 0.0
-                T[2, 0] = -1.0
-                t0[2] = m.params.l_leg
-            elif c == STOP:
-                T[1, :] = 0.0
-            elif c == BOTTOM:
-                T[1, :] = 0.0
-                t0[1] = m.params.y_stroke
-        if contacts_of(d):
-            T[3:, 3:] = m.reset_map(np.eye(3), d)
-        return T, t0
 
     def reset(self, x0=None, domain: Domain = Domain.FLIGHT_LOCKED):
         self.x = None if x0 is None else np.asarray(x0, float).copy()
@@ -238,12 +220,9 @@ class PhaseEstimator:
         lam = np.einsum("dci,di->dc", self._Lpad, X)
         tensile = np.where(self._Lmask & (lam < -TENSILE_N), (-lam - TENSILE_N) / TENSILE_N, 0.0)
         pen = -np.minimum(50.0, tensile).sum(1)
-        foot = xu[:, 0] + xu[:, 2] - self._l_leg
-        pen -= np.where(self._foot_free & (foot < -2e-3), np.minimum(50, (-foot - 2e-3) / 1e-3), 0)
-        y = xu[:, 1]
-        pen -= np.where(self._stop_free & (y < -2e-4), np.minimum(50, (-y - 2e-4) / 1e-4), 0)
-        over = y - self._y_stroke
-        pen -= np.where(self._bottom_free & (over > 2e-4), np.minimum(50, (over - 2e-4) / 1e-4), 0)
+        depth = -(xu[:, :3] @ self._gap_rows + self._gap_offsets) - self._gap_tol
+        inside = self._gap_open & (depth > 0.0)
+        pen -= np.where(inside, np.minimum(50.0, depth / (0.5 * self._gap_tol)), 0.0).sum(1)
         return pen
 
     def _transition(self, a: Domain, b: Domain, t: float):

@@ -67,16 +67,94 @@ class Domain(IntEnum):
 
 
 GROUND, STOP, BOTTOM = "ground", "stop", "bottom"
-CONTACT_ROWS = {
-    GROUND: np.array([1.0, 0.0, 1.0]),
-    STOP: np.array([0.0, 1.0, 0.0]),
-    BOTTOM: np.array([0.0, -1.0, 0.0]),
+CONTACTS = (GROUND, STOP, BOTTOM)
+
+
+class S(IntEnum):
+    """Named indices of the state ``x = (q, q')`` (a view on the raw arrays)."""
+
+    Z_B = 0  # body height [m]
+    Y = 1  # parallel-spring deflection [m] (mover below its hardstop)
+    DELTA = 2  # series-spring deflection [m] (leg compressed)
+    ZD_B = 3  # [m/s]
+    YD = 4  # [m/s]
+    DELTAD = 5  # [m/s]
+
+
+STATE_NAMES = tuple(n.name.lower() for n in S)
+# REP-103 joint names of q in sensor_msgs/JointState, in the order of q.
+JOINT_NAMES = ("body_height", "mover_deflection", "spring_deflection")
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One unilateral contact: its gap ``row @ q + offset`` [m] (closed at 0, open > 0), so the
+    gap velocity is ``row @ q'`` and the row is the contact's line of the constraint Jacobian;
+    its force acts along the row (>= 0 when compressive). ``projected`` is the coordinate that
+    closing the gap moves (the one the contact constrains, not the others)."""
+
+    name: str
+    row: np.ndarray
+    offset: float
+    projected: int
+    impact: str  # event when the contact closes (a plastic impact)
+    release: str  # event when it opens
+
+    def gap(self, q) -> float:
+        return float(self.row @ np.asarray(q)[:3] + self.offset)
+
+    def gap_series(self, qs) -> np.ndarray:
+        """Gaps [m] of many states (rows of ``qs``; only the first three columns are used)."""
+        return np.asarray(qs)[:, :3] @ self.row + self.offset
+
+    def gap_rate(self, qd) -> float:
+        return float(self.row @ np.asarray(qd)[:3])
+
+    def gap_row(self) -> np.ndarray:
+        """The gap as a row on the augmented state ``(q, q', u, du/dt, 1)``."""
+        r = np.zeros(9)
+        r[:3], r[8] = self.row, self.offset
+        return r
+
+    def project(self, q) -> None:
+        """Close the gap in place by moving the projected coordinate."""
+        q[self.projected] -= self.gap(q) / self.row[self.projected]
+
+    def position_projection(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`project` as an affine map ``q -> T q + t`` (T of shape (3, 3))."""
+        i = self.projected
+        T, t = np.eye(3), np.zeros(3)
+        T[i] = -self.row / self.row[i]
+        T[i, i] = 0.0
+        t[i] = -self.offset / self.row[i]
+        return T, t
+
+
+# name: (row of the gap on q, coordinate a projection moves, closing event, opening event)
+_GEOMETRY = {
+    GROUND: ((1.0, 0.0, 1.0), S.DELTA, "touchdown", "liftoff"),
+    STOP: ((0.0, 1.0, 0.0), S.Y, "lock", "unlock"),
+    BOTTOM: ((0.0, -1.0, 0.0), S.Y, "bottom_strike", "bottom_release"),
 }
 
 
+def make_contacts(params: HopperParams) -> dict[str, Contact]:
+    """The three contacts of a parameter set, with their gaps:
+
+    * ``GROUND``: the foot sole above the ground, ``z_b + delta - l_leg``; force up on the foot;
+    * ``STOP``: the mover below its hardstop, ``y``; force pushes the mover down;
+    * ``BOTTOM``: the mover above the lower end of its travel, ``y_stroke - y``; force up.
+    """
+    offsets = {GROUND: -params.l_leg, STOP: 0.0, BOTTOM: params.y_stroke}
+    return {
+        c: Contact(c, np.array(row), offsets[c], int(proj), imp, rel)
+        for c, (row, proj, imp, rel) in _GEOMETRY.items()
+    }
+
+
 # Names of the events of each contact: closing (a plastic impact) and opening (a release).
-EVENT_IMPACT = {"touchdown": GROUND, "lock": STOP, "bottom_strike": BOTTOM}
-EVENT_RELEASE = {"liftoff": GROUND, "unlock": STOP, "bottom_release": BOTTOM}
+EVENT_IMPACT = {g[2]: c for c, g in _GEOMETRY.items()}
+EVENT_RELEASE = {g[3]: c for c, g in _GEOMETRY.items()}
 IMPACT_OF = {c: k for k, c in EVENT_IMPACT.items()}
 RELEASE_OF = {c: k for k, c in EVENT_RELEASE.items()}
 
@@ -91,6 +169,13 @@ def contacts_of(domain: Domain) -> tuple[str, ...]:
         Domain.FLIGHT_BOTTOM: (BOTTOM,),
         Domain.STANCE_BOTTOM: (BOTTOM, GROUND),
     }[domain]
+
+
+def closable_contacts(domain: Domain) -> tuple[str, ...]:
+    """Contacts that can close (impact) from a domain: the open ones, except the other end of
+    the mover's travel while it sits on one end."""
+    active = set(contacts_of(domain))
+    return tuple(c for c in CONTACTS if c not in active and not ({c, *active} >= {STOP, BOTTOM}))
 
 
 def domain_of(contacts) -> Domain:
@@ -139,6 +224,7 @@ class HopperModel:
         # Constant offsets of the heights of body, mover, foot (gravity potential).
         self._height_offsets = np.array([0.0, -p.l_mover, -p.l_leg])
         self._masses = masses
+        self.contacts = make_contacts(p)
 
     # ----------------------------------------------------------------------------------------
     # continuous dynamics
@@ -148,8 +234,11 @@ class HopperModel:
 
     def jacobian(self, domain: Domain) -> np.ndarray:
         """Constraint Jacobian J_v (eq. 6); shape (n_contacts, 3)."""
-        rows = [CONTACT_ROWS[c] for c in contacts_of(domain)]
-        return np.array(rows).reshape(len(rows), 3)
+        return self.contact_jacobian(contacts_of(domain))
+
+    def contact_jacobian(self, contacts) -> np.ndarray:
+        """Rows of the named contacts; shape (len(contacts), 3)."""
+        return np.array([self.contacts[c].row for c in contacts]).reshape(len(contacts), 3)
 
     def constraint_forces(self, q, qd, u: float, domain: Domain) -> np.ndarray:
         """F_v of eq. (7) (J_v constant, so its time derivative vanishes) [N]."""
@@ -225,7 +314,7 @@ class HopperModel:
     # discrete dynamics
     def impulse(self, qd, contacts) -> np.ndarray:
         """Impulses [N s] of a plastic impact onto the contact set (eq. 8)."""
-        J = np.array([CONTACT_ROWS[c] for c in contacts]).reshape(len(contacts), 3)
+        J = self.contact_jacobian(contacts)
         if J.shape[0] == 0:
             return np.zeros(0)
         return -np.linalg.solve(J @ self.Minv @ J.T, J @ qd)
@@ -237,6 +326,17 @@ class HopperModel:
             return np.array(qd, dtype=float)
         Delta = np.eye(3) - self.Minv @ J.T @ np.linalg.solve(J @ self.Minv @ J.T, J)
         return Delta @ qd
+
+    def domain_projection(self, domain: Domain) -> tuple[np.ndarray, np.ndarray]:
+        """Affine map ``x -> T x + t`` of a state onto a domain: positions onto its closed
+        contacts (:meth:`Contact.project`), velocities by the plastic reset map."""
+        T, t = np.eye(6), np.zeros(6)
+        for c in contacts_of(domain):
+            Tc, tc = self.contacts[c].position_projection()
+            T[:3, :3], t[:3] = Tc @ T[:3, :3], Tc @ t[:3] + tc
+        if contacts_of(domain):
+            T[3:, 3:] = self.reset_map(np.eye(3), domain)
+        return T, t
 
     def impact_energy_loss(self, qd, domain_plus: Domain) -> float:
         """Kinetic energy lost in the plastic impact, analytically:
@@ -251,18 +351,28 @@ class HopperModel:
     # guards (each is positive while its domain is valid)
     def foot_height(self, q) -> float:
         """Height of the foot sole above the ground [m]: touchdown when it reaches 0."""
-        return float(q[0] + q[2] - self.params.l_leg)
+        return self.contacts[GROUND].gap(q)
 
     def gaps(self, q) -> dict[str, float]:
         """Distances of the three unilateral contacts [m] (closed at 0)."""
-        return {
-            GROUND: self.foot_height(q),
-            STOP: float(q[1]),
-            BOTTOM: float(self.params.y_stroke - q[1]),
-        }
+        return {c: k.gap(q) for c, k in self.contacts.items()}
+
+    def gap_rates(self, qd) -> dict[str, float]:
+        """Velocities of the three gaps [m/s] (< 0 closing)."""
+        return {c: k.gap_rate(qd) for c, k in self.contacts.items()}
 
     def foot_velocity(self, qd) -> float:
-        return float(qd[0] + qd[2])
+        return self.contacts[GROUND].gap_rate(qd)
+
+    def project(self, q, tol: float = 1e-9) -> np.ndarray:
+        """A copy of q with every contact within ``tol`` [m] of closed shut exactly."""
+        q = np.array(q, dtype=float)
+        for c in (GROUND, STOP, BOTTOM):
+            if abs(self.contacts[c].gap(q)) <= tol:
+                self.contacts[c].project(q)
+                if c == STOP:  # the mover cannot touch both ends
+                    break
+        return q
 
     def momentum(self, qd) -> float:
         """Total vertical momentum [kg m/s]; apex where it crosses zero going down."""
@@ -278,10 +388,14 @@ class HopperModel:
         q, qd = np.asarray(q, float), np.asarray(qd, float)
         heights = mass_positions_map() @ q + self._height_offsets
         return Energy(
-            kinetic=0.5 * float(qd @ self.M @ qd),
+            kinetic=self.kinetic_energy(qd),
             gravity=float(self.params.g * self._masses @ heights),
             spring=0.5 * float(q @ self.K @ q),
         )
+
+    def kinetic_energy(self, qd) -> float:
+        """1/2 q'^T M q' [J]."""
+        return 0.5 * float(qd @ self.M @ qd)
 
     def power_balance(self, q, qd, u: float) -> tuple[float, float]:
         """(actuator power u*y', damping dissipation q'^T C q') [W]."""
@@ -298,7 +412,7 @@ class HopperModel:
         linear complementarity problem; at most four subsets).
         """
         gaps = self.gaps(q)
-        vel = {GROUND: self.foot_velocity(qd), STOP: float(qd[1]), BOTTOM: -float(qd[1])}
+        vel = self.gap_rates(qd)
         cand = [c for c in (STOP, BOTTOM, GROUND) if gaps[c] <= tol and vel[c] <= tol]
         subsets = [()]
         for c in cand:
@@ -310,7 +424,7 @@ class HopperModel:
             if any(forces[c] < -tol for c in subset):
                 continue
             acc = self.acceleration(q, qd, u, d)
-            gap_acc = {GROUND: acc[0] + acc[2], STOP: acc[1], BOTTOM: -acc[1]}
+            gap_acc = self.gap_rates(acc)
             if any(gap_acc[c] < -tol for c in cand if c not in subset):
                 continue
             return d

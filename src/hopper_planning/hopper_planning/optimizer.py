@@ -28,9 +28,28 @@ import casadi as ca
 import numpy as np
 
 from hopper_control.optimal_hop import OptimalHop, PhaseSolution
-from hopper_description.model import GROUND, STOP, Domain, HopperModel, contacts_of, domain_of
+from hopper_description.model import (
+    BOTTOM,
+    GROUND,
+    STOP,
+    Domain,
+    HopperModel,
+    contacts_of,
+    domain_of,
+)
 
 D1, D2, D3, D4 = Domain.FLIGHT_LOCKED, Domain.FLIGHT_FREE, Domain.STANCE_FREE, Domain.STANCE_LOCKED
+
+
+def _gap(model: HopperModel, contact: str, x):
+    """The model's gap of a contact on CasADi states (columns of x), [m]."""
+    c = model.contacts[contact]
+    return ca.mtimes(ca.DM(c.row).T, x[:3, :]) + c.offset
+
+
+def _gap_rate(model: HopperModel, contact: str, x):
+    c = model.contacts[contact]
+    return ca.mtimes(ca.DM(c.row).T, x[3:6, :])
 
 
 @dataclass(frozen=True)
@@ -235,18 +254,20 @@ def solve_hop(
                 continue
             opti.subject_to(ca.mtimes(ca.DM(Lb[j]).T, Pnode) >= 0)
         if GROUND not in active:
-            opti.subject_to(P[0, :] + P[2, :] - p.l_leg >= 0)  # foot above the ground
+            opti.subject_to(_gap(model, GROUND, P) >= 0)  # foot above the ground
         if STOP in active:
-            opti.subject_to(X[1, 0] == 0)
-            opti.subject_to(X[4, 0] == 0)
+            opti.subject_to(_gap(model, STOP, X[:, 0]) == 0)
+            opti.subject_to(_gap_rate(model, STOP, X[:, 0]) == 0)
         else:
-            opti.subject_to(opti.bounded(0, P[1, :], p.y_stroke))
-            opti.subject_to(X[1, 1:-1] <= p.y_stroke - BOTTOM_MARGIN)
-            opti.subject_to(Xm[1, :] <= p.y_stroke - BOTTOM_MARGIN)
+            opti.subject_to(_gap(model, STOP, P) >= 0)
+            opti.subject_to(_gap(model, BOTTOM, P) >= 0)
+            opti.subject_to(_gap(model, BOTTOM, X[:, 1:-1]) >= BOTTOM_MARGIN)
+            opti.subject_to(_gap(model, BOTTOM, Xm) >= BOTTOM_MARGIN)
             if not any(
                 d.locked for d in (phases[i - 1].domain, phases[(i + 1) % len(phases)].domain)
             ):
-                opti.subject_to(opti.bounded(Y_MARGIN, P[1, :], p.y_stroke - BOTTOM_MARGIN))
+                opti.subject_to(_gap(model, STOP, P) >= Y_MARGIN)
+                opti.subject_to(_gap(model, BOTTOM, P) >= BOTTOM_MARGIN)
         opti.subject_to(opti.bounded(p.delta_min, P[2, :], p.delta_max))
         if ph.actuated:
             opti.subject_to(opti.bounded(-p.f_peak, U, p.f_peak))
@@ -260,15 +281,10 @@ def solve_hop(
         qd_end = x_end[3:]
         if added:
             impact_dom = domain_of(cb | (ca_ & cb) | added)
-            J = model.jacobian(impact_dom)
-            Delta = np.eye(3) - model.Minv @ J.T @ np.linalg.solve(J @ model.Minv @ J.T, J)
-            for c in added:
-                if c == GROUND:
-                    opti.subject_to(x_end[0] + x_end[2] - p.l_leg == 0)
-                    opti.subject_to(x_end[3] + x_end[5] <= 0)
-                else:
-                    opti.subject_to(x_end[1] == 0)
-                    opti.subject_to(x_end[4] <= 0)
+            Delta = model.reset_map(np.eye(3), impact_dom)  # the plastic impact, eq. (8)
+            for c in added:  # the gap closes, closing
+                opti.subject_to(_gap(model, c, x_end) == 0)
+                opti.subject_to(_gap_rate(model, c, x_end) <= 0)
             opti.subject_to(x_next[:3] == x_end[:3])
             opti.subject_to(x_next[3:] == ca.mtimes(ca.DM(Delta), qd_end))
             if STOP in added and GROUND in cb:  # lock in stance: the ground still pushes
@@ -298,7 +314,7 @@ def solve_hop(
     x0, xN = Xs[0][:, 0], Xs[-1][:, -1]
     Mrow = ca.DM(model.M[0]).T
     opti.subject_to(ca.mtimes(Mrow, x0[3:]) == 0)
-    opti.subject_to(x0[0] + x0[2] - p.l_leg == clearance)
+    opti.subject_to(_gap(model, GROUND, x0) == clearance)
     opti.subject_to(xN == x0)
     if phases[0].actuated and phases[-1].actuated:
         opti.subject_to(Us[0][0, 0] == Us[-1][0, -1])

@@ -30,15 +30,13 @@ import numpy as np
 import scipy.linalg
 
 from hopper_description.model import (
-    BOTTOM,
     EVENT_IMPACT,
     EVENT_RELEASE,
-    GROUND,
     IMPACT_OF,
     RELEASE_OF,
-    STOP,
     Domain,
     HopperModel,
+    closable_contacts,
     contacts_of,
     domain_of,
 )
@@ -161,20 +159,10 @@ class _Flow:
         self.A_bar = Ab
         self.domain = domain
         self.kp, self.kd = kp, kd
-        p = model.params
         rows, kinds = [], []
         active = contacts_of(domain)
-        for c in (GROUND, STOP, BOTTOM):
-            if c in active or (c == STOP and BOTTOM in active) or (c == BOTTOM and STOP in active):
-                continue
-            r = np.zeros(NX)  # the gap, linear in X
-            if c == GROUND:
-                r[[0, 2]], r[I1] = 1.0, -p.l_leg
-            elif c == STOP:
-                r[1] = 1.0
-            else:
-                r[1], r[I1] = -1.0, p.y_stroke
-            rows.append(r)
+        for c in closable_contacts(domain):
+            rows.append(model.contacts[c].gap_row())  # the gap, linear in X
             kinds.append(IMPACT_OF[c])
         for i, c in enumerate(active):
             rows.append(Lb[i])
@@ -302,13 +290,7 @@ class HybridSimulator:
     def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
         x0 = np.array(x0, dtype=float)
         # Snap contacts closed to within 1 nm exactly shut (states from an optimizer or a file).
-        gaps = self.model.gaps(x0[:3])
-        if abs(gaps[GROUND]) <= 1e-9:
-            x0[2] = self.model.params.l_leg - x0[0]
-        if abs(gaps[STOP]) <= 1e-9:
-            x0[1] = 0.0
-        elif abs(gaps[BOTTOM]) <= 1e-9:
-            x0[1] = self.model.params.y_stroke
+        x0[:3] = self.model.project(x0[:3], tol=1e-9)
         self.t = float(t0)
         self.X = np.zeros(NX)
         self.X[:6], self.X[I1] = x0, 1.0
@@ -572,18 +554,12 @@ class HybridSimulator:
             self._record(X, before, self.t, kp, kd)
         if kind in EVENT_IMPACT:
             c = EVENT_IMPACT[kind]
-            if c == GROUND:
-                X[2] = m.params.l_leg - X[0]  # exactly on the ground
-            elif c == STOP:
-                X[1] = 0.0  # exactly on the stop
-            else:
-                X[1] = m.params.y_stroke  # exactly at the lower end
+            m.contacts[c].project(X)  # exactly shut
             closing = (*contacts_of(before), c)
             q, qd = X[:3], X[3:6]
             after, qd_plus = m.impact_domain(q, qd, closing, u_now)
-            e_before = 0.5 * qd @ m.M @ qd
+            loss = m.kinetic_energy(qd) - m.kinetic_energy(qd_plus)
             X[3:6] = qd_plus
-            loss = float(e_before - 0.5 * qd_plus @ m.M @ qd_plus)
             if kind == "touchdown":
                 self.hops += 1
                 self.t_touchdown = self.t

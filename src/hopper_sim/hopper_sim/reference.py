@@ -11,28 +11,24 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hopper_description.model import EVENT_IMPACT as IMPACT
 from hopper_description.model import (
-    BOTTOM,
     EVENT_RELEASE,
-    GROUND,
-    STOP,
     Domain,
     HopperModel,
+    closable_contacts,
     contacts_of,
     domain_of,
 )
-from hopper_description.model import EVENT_IMPACT as IMPACT
 from hopper_description.model import RELEASE_OF as RELEASE
 
 
 def _events(model: HopperModel, domain: Domain, u: float, x):
     evs, kinds = [], []
     active = contacts_of(domain)
-    for c, kind in ((GROUND, "touchdown"), (STOP, "lock"), (BOTTOM, "bottom_strike")):
-        if c in active or {c, *active} >= {STOP, BOTTOM}:
-            continue
-        evs.append(lambda t, x, c=c: model.gaps(x[:3])[c])
-        kinds.append(kind)
+    for c in closable_contacts(domain):
+        evs.append(lambda t, x, c=model.contacts[c]: c.gap(x))
+        kinds.append(model.contacts[c].impact)
     for c in active:
         evs.append(lambda t, x, c=c: model.contact_forces(x[:3], x[3:], u, domain)[c])
         kinds.append(RELEASE[c])
@@ -101,12 +97,7 @@ def reference_simulate(model, x0, forces, period, t_end, rtol=1e-12, atol=1e-13)
                 c = IMPACT[kind]
                 domain, qd = model.impact_domain(x[:3], x[3:], (*contacts_of(before), c), u)
                 x[3:] = qd
-                if c == GROUND:
-                    x[2] = model.params.l_leg - x[0]
-                elif c == STOP:
-                    x[1] = 0.0
-                else:
-                    x[1] = model.params.y_stroke
+                model.contacts[c].project(x)
             elif kind != "apex":
                 c = EVENT_RELEASE[kind]
                 domain = domain_of(set(contacts_of(before)) - {c})

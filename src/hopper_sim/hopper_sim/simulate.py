@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hopper_description.model import Domain, HopperModel
+from hopper_description.model import GROUND, Domain, HopperModel
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_sim.hybrid import Playback, Trajectory, ZeroOrderHold, apex_state, simulate
 
@@ -73,7 +73,7 @@ def plot(path: Path, model: HopperModel, tr: Trajectory, title: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 7.5), sharex=True)
-    foot = tr.q[:, 0] + tr.q[:, 2] - model.params.l_leg
+    foot = model.contacts[GROUND].gap_series(tr.q)
     axes[0].plot(tr.t, tr.q[:, 0], label="body height $z_b$")
     axes[0].plot(tr.t, foot, label="foot height", lw=0.8)
     axes[0].set_ylabel("m")
