@@ -34,8 +34,8 @@ from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import make_executor, qos_best_effort
 
 ROOT = Path(__file__).resolve().parents[1]
-EMULATOR = ROOT / "install/hopper_sim/lib/hopper_hardware/hardware_emulator"
-BRIDGE = ROOT / "install/hopper_sim/lib/hopper_hardware/bridge_node"
+EMULATOR = ROOT / "install/hopper_hardware/lib/hopper_hardware/hardware_emulator"
+BRIDGE = ROOT / "install/hopper_hardware/lib/hopper_hardware/bridge_node"
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 
 UDP_ECHO = """

@@ -37,7 +37,7 @@ from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import qos_best_effort, qos_reliable
 
 ROOT = Path(__file__).resolve().parents[1]
-BRIDGE = ROOT / "install/hopper_sim/lib/hopper_hardware/bridge_node"
+BRIDGE = ROOT / "install/hopper_hardware/lib/hopper_hardware/bridge_node"
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 P = default_params("double")
 RES = P.enc_body_resolution
@@ -296,7 +296,7 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
     assert c["link_ok"] == "True" and int(c["link_recovered"]) >= 1
 
 
-EMULATOR = ROOT / "install/hopper_sim/lib/hopper_hardware/hardware_emulator"
+EMULATOR = ROOT / "install/hopper_hardware/lib/hopper_hardware/hardware_emulator"
 
 
 def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_path):

@@ -19,6 +19,7 @@ from hopper_ros.node_util import qos_best_effort, stamp_to_float
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "install/hopper_sim/lib/hopper_sim/sim_node"
 MONITOR = ROOT / "install/hopper_control/lib/hopper_control/monitor_node"
+OPTIMIZE = ROOT / "install/hopper_planning/lib/hopper_planning/optimize"
 
 
 def start(exe, env, *params):
@@ -76,8 +77,8 @@ def test_nan_inf_and_excess_commands_never_reach_the_physics(ros_env, ros):
                 assert applied == math.copysign(450.0, force)
             else:
                 assert applied == force
-        assert spin_until(ros, lambda: int(diag.get("rejected_nonfinite", 0)) >= 3, 5.0), diag
-        assert int(diag["clamped"]) >= 2
+        assert spin_until(ros, lambda: int(diag.get("cmd_rejected_nonfinite", 0)) >= 3, 5.0), diag
+        assert int(diag["cmd_clamped_peak"]) >= 2
     finally:
         assert stop(sim) in (0, -2)
 
@@ -183,7 +184,6 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
     from hopper_msgs.srv import LoadTrajectory
 
     ctl_exe = ROOT / "install/hopper_control/lib/hopper_control/controller_node"
-    traj = ROOT / "out/trajectories"
     sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=5")  # publishes parameters only
     ctl = start(ctl_exe, ros_env, f"trajectory_dir:={tmp_path}")
     try:
@@ -197,8 +197,18 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
                 break
             time.sleep(0.5)
         assert not r.success and "not a readable" in r.message, r.message
-        good = sorted(tmp_path.glob("double_0.30.npz")) or sorted(traj.glob("double_0.30.npz"))
-        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(good[0])))
+        # The controller never optimizes: the file comes from the explicit command.
+        assert not (tmp_path / "double_0.30.npz").exists()
+        made = subprocess.run(
+            [OPTIMIZE, "--model", "double", "--clearance", "0.3", "--out", str(tmp_path)],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert made.returncode == 0, made.stderr
+        good = tmp_path / "double_0.30.npz"
+        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(good)))
         assert r.success and r.model == "double" and r.clearance == 0.3 and r.cost > 0, r.message
     finally:
         stop(ctl)

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
+from hopper_description import metrics
+
 from .record import hopper_typestore
 
 TOUCHDOWN, LIFTOFF, APEX = 1, 2, 5
@@ -86,12 +88,10 @@ def per_hop(data: dict) -> list[dict]:
             "liftoff_s": lo[0] if lo else float("nan"),
             "stance_s": (lo[0] - t_td) if lo else float("nan"),
             "peak_force_N": float(np.abs(u[sel]).max()) if sel.any() else float("nan"),
-            "E_mech_J": float(np.trapezoid(np.abs(u[sel] * yd[sel]), t[sel])) if sel.any() else 0.0,
+            "E_mech_J": metrics.mechanical_energy(t[sel], u[sel], yd[sel]),
         }
         if par is not None and sel.any():
-            i = u[sel] / par.motor_k_force
-            v = par.motor_resistance * i + par.motor_k_emf * yd[sel]
-            row["E_elec_J"] = float(np.trapezoid(np.abs(i * v), t[sel]))
+            row["E_elec_J"] = metrics.electrical_energy(par, t[sel], u[sel], yd[sel])
         rows.append(row)
     return rows
 

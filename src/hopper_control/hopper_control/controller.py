@@ -4,37 +4,54 @@ the same for the simulator and the hardware.
 The force is the optimal profile against the time since the detected touchdown (time reset at
 every touchdown), the hold force in flight after the profile, optional PD on y toward the
 optimal y(t), an optional brief "lock" pulse after the actuated part (the paper's fix for the
-bouncing mover-body impact), and saturation to the force limit. A NaN anywhere gives zero force
-from the SAFE source. A target change takes effect at the next apex.
+bouncing mover-body impact), and saturation by the actuator limits of the parameter set. A NaN
+anywhere gives zero force from the SAFE source. A target change takes effect at the next apex.
+When no state came for ``state_timeout`` [s] the controller disables the motor once (a safe
+stop); ``zero_current`` holds zero force throughout (drop tests).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
+from hopper_description.actuator import ActuatorLimits
+
 from .trajectory_file import TrajectoryFile
 
-SOURCE_NONE, SOURCE_PLAYBACK, SOURCE_FEEDBACK, SOURCE_LOCK_PULSE, SOURCE_HOLD, SOURCE_SAFE = range(
-    6
-)
+
+class Source(IntEnum):
+    """Where a command's force comes from; the values are ActuatorCommand.SOURCE_* (the
+    message definition is the reference, a test checks that they agree)."""
+
+    NONE = 0
+    PLAYBACK = 1
+    FEEDBACK = 2
+    LOCK_PULSE = 3
+    HOLD = 4
+    SAFE = 5
+    MANUAL = 6
 
 
 @dataclass
 class Command:
     force: float  # [N]
-    feedforward: float
-    feedback: float
-    source: int  # SOURCE_* (equal to ActuatorCommand.SOURCE_*)
+    feedforward: float  # [N]
+    feedback: float  # [N]
+    source: Source
+    enabled: bool = True  # False: driver disabled (zero current)
+
+
+SAFE_STOP = Command(0.0, 0.0, 0.0, Source.SAFE, enabled=False)
 
 
 @dataclass
 class ControllerConfig:
     kp: float = 0.0  # [N/m] PD on y
     kd: float = 0.0  # [N s/m]
-    f_limit: float = 450.0  # [N] saturation
     lock_pulse_force: float = 0.0  # [N] magnitude of the pull after the actuated part
     lock_pulse_duration: float = 0.0  # [s]
     # The command is held for one period (zero-order hold): evaluating the profile half a
@@ -45,17 +62,35 @@ class ControllerConfig:
     # next tick): the profile is evaluated that much ahead too. About 2 cm of a 0.3 m hop are
     # lost per millisecond of uncompensated delay.
     actuation_delay: float = 0.0  # [s]
+    state_timeout: float = 0.05  # [s] no state for this long (wall time): safe stop
+    zero_current: bool = False  # hold zero force (drop tests)
 
 
 class PlaybackController:
-    def __init__(self, trajectory: TrajectoryFile, config: ControllerConfig | None = None):
+    """``limits``: the robot's actuator limits (peak clamp, NaN rejection); the thermal part
+    stays with the actuator, which knows the winding's state."""
+
+    def __init__(
+        self,
+        trajectory: TrajectoryFile | None,
+        limits: ActuatorLimits,
+        config: ControllerConfig | None = None,
+    ):
         self.cfg = config or ControllerConfig()
+        if trajectory is None and not self.cfg.zero_current:
+            raise ValueError("a trajectory is needed unless the controller holds zero current")
         self.traj = trajectory
+        self.limits = limits
         self._pending: TrajectoryFile | None = None
+        self._last_state: float | None = None  # wall time of the newest state [s]
+        self.stopped = False  # a safe stop is in force (until the next state)
         self._set_actuated_end()
 
     def _set_actuated_end(self):
         """Time since touchdown where the actuated stance part of the profile ends."""
+        if self.traj is None:
+            self.actuated_end = 0.0
+            return
         hop = self.traj.hop
         k = hop.touchdown_phase
         t = 0.0
@@ -79,33 +114,45 @@ class PlaybackController:
     def target_clearance(self) -> float:
         return (self._pending or self.traj).clearance
 
-    def command(self, tau: float, y: float, yd: float, in_stance_or_after_td: bool = True):
-        """Force for the current period; ``tau`` is the time since the detected touchdown (NaN
-        before the first), ``y``/``yd`` the estimated parallel-spring state."""
+    def command(self, tau: float, y: float, yd: float, now: float | None = None) -> Command:
+        """Command for the current period; ``tau`` is the time since the detected touchdown
+        [s] (NaN before the first), ``y``/``yd`` the estimated parallel-spring state [m, m/s],
+        ``now`` the wall time [s] of the state (for the safe-stop timeout)."""
+        if now is not None:
+            self._last_state, self.stopped = now, False
+        if self.cfg.zero_current:
+            return Command(0.0, 0.0, 0.0, Source.MANUAL)
         tr, c = self.traj, self.cfg
         tau = tau + c.actuation_delay + 0.5 * c.period
-        if not all(math.isfinite(v) for v in (y, yd)):
-            return Command(0.0, 0.0, 0.0, SOURCE_SAFE)
+        if not (math.isfinite(y) and math.isfinite(yd)):
+            return Command(0.0, 0.0, 0.0, Source.SAFE)
         if not math.isfinite(tau) or tau > tr.duration:
             # Before the first touchdown or after the profile: hold the mover (or nothing).
             hold = tr.hold_force
-            return Command(self._sat(hold), hold, 0.0, SOURCE_HOLD if hold else SOURCE_NONE)
+            return Command(self._sat(hold), hold, 0.0, Source.HOLD if hold else Source.NONE)
         ff = float(np.interp(tau, tr.tau, tr.u))
-        source = SOURCE_PLAYBACK
-        if c.lock_pulse_force and self.actuated_end <= tau < self.actuated_end + (
-            c.lock_pulse_duration
-        ):
+        source = Source.PLAYBACK
+        end = self.actuated_end
+        if c.lock_pulse_force and end <= tau < end + c.lock_pulse_duration:
             ff = -abs(c.lock_pulse_force)
-            source = SOURCE_LOCK_PULSE
+            source = Source.LOCK_PULSE
         fb = 0.0
-        if (c.kp or c.kd) and source == SOURCE_PLAYBACK:
+        if (c.kp or c.kd) and source == Source.PLAYBACK:
             y_ref = float(np.interp(tau, tr.tau, tr.y_ref))
             yd_ref = float(np.interp(tau, tr.tau, tr.yd_ref))
             fb = c.kp * (y_ref - y) + c.kd * (yd_ref - yd)
-            source = SOURCE_FEEDBACK
-        return Command(self._sat(ff + fb), ff, fb, source)
+            source = Source.FEEDBACK
+        f = self._sat(ff + fb)
+        return Command(f, ff, fb, source if math.isfinite(ff + fb) else Source.SAFE)
+
+    def check_timeout(self, now: float) -> Command | None:
+        """The safe stop, once, when no state came for ``state_timeout`` [s] of wall time."""
+        if self._last_state is None or self.stopped:
+            return None
+        if now - self._last_state > self.cfg.state_timeout:
+            self.stopped = True
+            return SAFE_STOP
+        return None
 
     def _sat(self, f: float) -> float:
-        if not math.isfinite(f):
-            return 0.0
-        return float(min(max(f, -self.cfg.f_limit), self.cfg.f_limit))
+        return self.limits.limited(f)

@@ -23,7 +23,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hopper_description.model import HopperModel
+from hopper_description.actuator import ActuatorLimits
+from hopper_description.parameters import HopperParams
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import LoadTrajectory
 from hopper_ros.node_util import (
@@ -38,7 +39,8 @@ from hopper_ros.node_util import (
 )
 from hopper_ros.ros_conversions import params_from_msg
 
-from .controller import SOURCE_SAFE, ControllerConfig, PlaybackController
+from .controller import SAFE_STOP, ControllerConfig, PlaybackController
+from .ros_conversions import command_msg
 from .trajectory_file import load_trajectory, trajectory_path
 
 
@@ -52,40 +54,37 @@ class ControllerNode(Node):
         self.clearance = declare(
             self, "clearance", 0.3, "target foot clearance [m]", (0.05, 0.6), read_only=False
         )
-        kp = declare(self, "kp", 0.0, "PD on y: stiffness [N/m]", (0.0, 1e5), read_only=False)
-        kd = declare(self, "kd", 0.0, "PD on y: damping [N s/m]", (0.0, 1e4), read_only=False)
-        lpf = declare(self, "lock_pulse_force", 0.0, "lock pulse [N]", (0.0, 450.0))
-        lpd = declare(self, "lock_pulse_duration", 0.0, "lock pulse [s]", (0.0, 0.1))
-        self.timeout = declare(self, "hop_state_timeout", 0.05, "safe stop after [s]", (1e-3, 5.0))
-        period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
-        delay = declare(
-            self,
-            "actuation_delay",
-            0.0,
-            "sample to the start of the period the command acts in [s] (0: lockstep)",
-            (0.0, 0.05),
-        )
-        self.mode = declare(
-            self,
-            "mode",
-            "playback",
-            "playback | zero (zero current: drop tests)",
-            ["playback", "zero"],
-        )
         self.cfg = ControllerConfig(
-            kp=kp,
-            kd=kd,
-            lock_pulse_force=lpf,
-            lock_pulse_duration=lpd,
-            period=period,
-            actuation_delay=delay,
+            kp=declare(self, "kp", 0.0, "PD on y: stiffness [N/m]", (0.0, 1e5), read_only=False),
+            kd=declare(self, "kd", 0.0, "PD on y: damping [N s/m]", (0.0, 1e4), read_only=False),
+            lock_pulse_force=declare(self, "lock_pulse_force", 0.0, "lock pulse [N]", (0.0, 450.0)),
+            lock_pulse_duration=declare(
+                self, "lock_pulse_duration", 0.0, "lock pulse [s]", (0.0, 0.1)
+            ),
+            state_timeout=declare(
+                self, "hop_state_timeout", 0.05, "safe stop after [s]", (1e-3, 5.0)
+            ),
+            period=declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02)),
+            actuation_delay=declare(
+                self,
+                "actuation_delay",
+                0.0,
+                "sample to the start of the period the command acts in [s] (0: lockstep)",
+                (0.0, 0.05),
+            ),
+            zero_current=declare(
+                self,
+                "mode",
+                "playback",
+                "playback | zero (zero current: drop tests)",
+                ["playback", "zero"],
+            )
+            == "zero",
         )
-        self.model: HopperModel | None = None
+        self.params: HopperParams | None = None
         self.ctl: PlaybackController | None = None
         self.seq = 0
         self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
-        self._last_state_wall = None
-        self._safe = False
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
@@ -97,36 +96,32 @@ class ControllerNode(Node):
         self.create_timer(0.01, self.check_timeout)
         self.create_timer(1.0, self.publish_diagnostics)
 
-    def log(self, s):
-        self.get_logger().info(s)
+    def load(self, clearance: float):
+        """The trajectory file of a clearance for the robot's parameters (raises if missing)."""
+        path = trajectory_path(self.dir, self.params.model, clearance)
+        return load_trajectory(path, self.params)
 
     def on_params(self, msg):
-        self.model = HopperModel(params_from_msg(msg))
-        if self.mode == "zero":
-            return
-        path = trajectory_path(self.dir, self.model.params.model, self.clearance)
+        self.params = params_from_msg(msg)
+        limits = ActuatorLimits(self.params, thermal=False)
         try:
-            tf = load_trajectory(path, self.model.params)
+            tf = None if self.cfg.zero_current else self.load(self.clearance)
         except Exception as e:
             self.get_logger().error(f"{e}; make it with `optimize` (hopper_planning)")
             return
-        self.ctl = PlaybackController(tf, self.cfg)
-        self.log(f"playing {path}")
+        self.ctl = PlaybackController(tf, limits, self.cfg)
+        self.get_logger().info("zero current" if tf is None else f"playing {tf.clearance} m")
 
     def on_set_parameters(self, params):
         for p in params:
             if p.name == "clearance":
-                if self.model is None:
-                    return refuse("no robot_parameters yet")
-                if self.ctl is None:
+                if self.ctl is None or self.ctl.traj is None:
                     return refuse("no trajectory playing")
                 try:
-                    path = trajectory_path(self.dir, self.model.params.model, p.value)
-                    tf = load_trajectory(path, self.model.params)
+                    self.ctl.switch_at_next_apex(self.load(p.value))
                 except Exception as e:
                     return refuse(f"clearance {p.value} m: {e}")
-                self.ctl.switch_at_next_apex(tf)
-                self.log(f"target {p.value} m from the next apex")
+                self.get_logger().info(f"target {p.value} m from the next apex")
             elif p.name in ("kp", "kd"):
                 setattr(self.cfg, p.name, float(p.value))
         return SetParametersResult(successful=True)
@@ -134,15 +129,18 @@ class ControllerNode(Node):
     def on_load_trajectory(self, req, resp):
         """Load a trajectory file (checked against robot_parameters); it plays from the next
         apex."""
-        if self.model is None or self.ctl is None:
+        if self.params is None:
             resp.success, resp.message = False, "no robot_parameters yet"
             return resp
         try:
-            tf = load_trajectory(req.path, self.model.params)
+            tf = load_trajectory(req.path, self.params)
         except Exception as e:
             resp.success, resp.message = False, str(e)
             return resp
-        self.ctl.switch_at_next_apex(tf)
+        if self.ctl is None:  # nothing was playing: play it now
+            self.ctl = PlaybackController(tf, ActuatorLimits(self.params, thermal=False), self.cfg)
+        else:
+            self.ctl.switch_at_next_apex(tf)
         resp.success, resp.message = True, f"{req.path} plays from the next apex"
         resp.model, resp.clearance, resp.cost = tf.model, tf.clearance, tf.cost
         return resp
@@ -151,61 +149,35 @@ class ControllerNode(Node):
         if msg.event == HopEvent.APEX and self.ctl is not None:
             before = self.ctl.traj
             self.ctl.on_apex()
-            if self.ctl.traj is not before:
-                self.counts["switches"] += 1
+            self.counts["switches"] += int(self.ctl.traj is not before)
 
     def on_state(self, msg: HopState):
-        if self.mode == "zero":  # drop test: the motor holds zero current
-            self._last_state_wall = time.monotonic()
-            cmd = ActuatorCommand(
-                mode=ActuatorCommand.MODE_FORCE, force=0.0, source=ActuatorCommand.SOURCE_MANUAL
-            )
-            cmd.header.stamp = msg.header.stamp
-            self.pub.publish(cmd)
-            return
         if self.ctl is None:
             return
-        self._last_state_wall = time.monotonic()
-        self._safe = False
-        c = self.ctl.command(msg.time_since_touchdown, msg.q[1], msg.qd[1])
-        cmd = ActuatorCommand()
-        cmd.header.stamp = msg.header.stamp
-        cmd.mode = ActuatorCommand.MODE_FORCE
-        cmd.source = c.source
-        cmd.sequence = self.seq
-        cmd.force = c.force
-        cmd.force_feedforward = c.feedforward
-        cmd.force_feedback = c.feedback
+        c = self.ctl.command(msg.time_since_touchdown, msg.q[1], msg.qd[1], time.monotonic())
+        self.pub.publish(command_msg(c, msg.header.stamp, self.seq))
         self.seq += 1
         self.counts["commands"] += 1
-        self.pub.publish(cmd)
 
     def check_timeout(self):
         """No hop_state for hop_state_timeout: disable the motor (safe state)."""
-        if self._last_state_wall is None or self._safe:
-            return
-        if time.monotonic() - self._last_state_wall > self.timeout:
-            self._safe = True
+        if self.ctl is not None and self.ctl.check_timeout(time.monotonic()):
             self.counts["safe_stops"] += 1
-            cmd = ActuatorCommand(mode=ActuatorCommand.MODE_DISABLED, source=SOURCE_SAFE)
-            cmd.header.stamp = self.get_clock().now().to_msg()
-            self.pub.publish(cmd)
+            self.pub.publish(command_msg(SAFE_STOP, self.get_clock().now().to_msg(), self.seq))
             self.get_logger().warn("hop_state stopped: motor disabled")
 
-    def on_shutdown(self):
+    def leave_safe(self):
         """Leave the robot safe: a last disabled command."""
-        try:
-            cmd = ActuatorCommand(mode=ActuatorCommand.MODE_DISABLED, source=SOURCE_SAFE)
-            self.pub.publish(cmd)
-        except Exception:
-            pass
+        self.pub.publish(command_msg(SAFE_STOP, self.get_clock().now().to_msg(), self.seq))
 
     def publish_diagnostics(self):
         values = dict(self.counts)
-        if self.ctl is not None:
-            values["clearance"] = f"{self.ctl.traj.clearance:.3f}"
-        level = DiagnosticStatus.WARN if self._safe or self.ctl is None else DiagnosticStatus.OK
-        msg = "safe stop" if self._safe else ("playing" if self.ctl else "no trajectory")
+        ctl = self.ctl
+        if ctl is not None and ctl.traj is not None:
+            values["clearance"] = f"{ctl.traj.clearance:.3f}"
+        stopped = ctl is not None and ctl.stopped
+        level = DiagnosticStatus.WARN if stopped or ctl is None else DiagnosticStatus.OK
+        msg = "safe stop" if stopped else ("playing" if ctl else "no trajectory")
         publish_status(self, self.pub_diag, "controller", level, msg, values)
 
 

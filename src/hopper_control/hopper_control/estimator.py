@@ -16,6 +16,7 @@ hysteresis), apex where the estimated total momentum crosses zero going down in 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -285,3 +286,59 @@ class PhaseEstimator:
             energy=m.energy(x[:3], x[3:]).total,
             events=events,
         )
+
+
+class SampleEstimator:
+    """The estimator as the robot interface feeds it: one call per received sample.
+
+    * The filter is built at the first sample, for the measured subset it shows (NaN = not
+      measured) and starts from its positions.
+    * The same sample again (a lockstep resend, within a quarter period) returns the previous
+      output without a second filter period (that would put the estimate a period ahead).
+    * A gap of 2-100 periods (samples lost in transport) is bridged by prediction with the last
+      force; time going back (a simulator reset, a board reboot) starts the filter anew.
+    * A NaN motor force is taken as zero.
+    """
+
+    def __init__(self, model: HopperModel, config: EstimatorConfig | None = None):
+        self.model = model
+        self.cfg = config or EstimatorConfig()
+        self.est: PhaseEstimator | None = None
+        self.last: EstimatorOutput | None = None
+        self._t_last: float | None = None
+        self.counts = {"samples": 0, "events": 0, "predicted": 0, "resent": 0, "restarts": 0}
+
+    def update(self, t: float, pos, vel, u: float) -> tuple[EstimatorOutput, bool]:
+        """(output, repeated): ``repeated`` when the sample was the previous one again."""
+        period = self.cfg.period
+        if self._t_last is not None and self.last is not None:
+            if abs(t - self._t_last) < 0.25 * period:
+                self.counts["resent"] += 1
+                return self.last, True
+            if t < self._t_last:
+                self.est, self._t_last = None, None
+                self.counts["restarts"] += 1
+        pos, vel = np.asarray(pos, float), np.asarray(vel, float)
+        if self.est is None:
+            cfg = dataclasses.replace(
+                self.cfg,
+                measured_pos=tuple(bool(v) for v in np.isfinite(pos)),
+                measured_vel=tuple(bool(v) for v in np.isfinite(vel)),
+            )
+            self.est = PhaseEstimator(self.model, cfg)
+            x0 = np.zeros(6)
+            x0[:3] = np.where(np.isfinite(pos), pos, 0.0)
+            self.est.reset(x0)
+        u = u if math.isfinite(u) else 0.0
+        if self._t_last is not None:
+            gap = round((t - self._t_last) / period)
+            if 2 <= gap <= 100:
+                for _ in range(gap - 1):
+                    self.est.predict(u)
+                self.counts["predicted"] += gap - 1
+        self._t_last = t
+        out = self.est.update(t, pos, vel, u)
+        self.counts["samples"] += 1
+        self.counts["events"] += len(out.events)
+        self.last = out
+        return out, False

@@ -19,6 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hopper_description.metrics import HopWork
+from hopper_description.model import STATE_NAMES
+from hopper_description.model import S as IDX
+
+# Coordinates a section may use (z_b' is fixed by the zero momentum of the apex).
+SECTION_COORDINATES = ("z_b", "y", "delta", "yd", "deltad")
+
 
 @dataclass
 class MonitorReport:
@@ -47,24 +54,34 @@ class PoincareMonitor:
         window: int = 12,
         min_spread: float = 2e-4,
         max_condition: float = 1e6,
+        section: tuple[str, ...] = ("z_b",),
     ):
+        bad = [n for n in section if n not in SECTION_COORDINATES]
+        if bad or not section:
+            raise ValueError(
+                f"parameter 'section': {bad or section!r} not in {list(SECTION_COORDINATES)}"
+            )
+        self.section = tuple(section)
+        self._index = [STATE_NAMES.index(n) for n in section]
         self.target = target_clearance
         self.window = window
         self.min_spread = min_spread
         self.max_condition = max_condition
         self.samples: deque = deque(maxlen=window + 1)
         self._last_energy: float | None = None
-        self._peak = 0.0
-        self._work = 0.0
+        self.work = HopWork()
         self.last: MonitorReport | None = None
 
     def on_sample(self, u: float, yd: float, dt: float):
         """Per control period: accumulate the hop's peak force and mechanical work."""
-        self._peak = max(self._peak, abs(u))
-        self._work += abs(u * yd) * dt
+        self.work.add(u, yd, dt)
 
-    def on_apex(self, hop_index: int, section, apex_height, clearance, energy) -> MonitorReport:
-        s = np.atleast_1d(np.asarray(section, float))
+    def on_apex(self, hop_index: int, x, clearance: float, energy: float) -> MonitorReport:
+        """At an apex: ``x`` the (6,) state, ``clearance`` the foot clearance [m], ``energy``
+        the mechanical energy [J]."""
+        x = np.asarray(x, float)
+        s = x[self._index]
+        apex_height = x[IDX.Z_B]
         self.samples.append(s)
         S = np.array(self.samples)
         n = S.shape[1]
@@ -91,6 +108,7 @@ class PoincareMonitor:
                 pass
             valid = bool(np.all(spread > self.min_spread) and cond < self.max_condition)
         de = 0.0 if self._last_energy is None else energy - self._last_energy
+        peak, work = self.work.close()
         self._last_energy = energy
         rep = MonitorReport(
             hop_index=hop_index,
@@ -107,10 +125,8 @@ class PoincareMonitor:
             apex_error=float(clearance - self.target),
             energy=float(energy),
             energy_change=float(de),
-            peak_force=self._peak,
-            mechanical_work=self._work,
+            peak_force=peak,
+            mechanical_work=work,
         )
-        self._peak = 0.0
-        self._work = 0.0
         self.last = rep
         return rep

@@ -30,8 +30,6 @@ from hopper_ros.node_util import (
 
 from .monitor import PoincareMonitor
 
-INDEX = {"z_b": ("q", 0), "y": ("q", 1), "delta": ("q", 2), "yd": ("qd", 1), "deltad": ("qd", 2)}
-
 
 class MonitorNode(Node):
     def __init__(self, **overrides):
@@ -47,11 +45,8 @@ class MonitorNode(Node):
         spread = declare(self, "min_spread", 2e-4, "spread for a valid fit [m]", (0.0, 1.0))
         self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
         self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
-        self.names = [s.strip() for s in section.split(",") if s.strip()]
-        bad = [n for n in self.names if n not in INDEX]
-        if bad or not self.names:
-            raise ValueError(f"parameter 'section': {bad or section!r} not in {sorted(INDEX)}")
-        self.mon = PoincareMonitor(target, window=window, min_spread=spread)
+        names = tuple(s.strip() for s in section.split(",") if s.strip())
+        self.mon = PoincareMonitor(target, window=window, min_spread=spread, section=names)
         latched = qos_latched()
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -74,12 +69,11 @@ class MonitorNode(Node):
         if msg.event != HopEvent.APEX:
             return
         st = msg.state
-        s = [getattr(st, INDEX[n][0])[INDEX[n][1]] for n in self.names]
-        r = self.mon.on_apex(st.hop_index, s, st.q[0], st.foot_height, st.energy)
+        r = self.mon.on_apex(st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy)
         rep = PoincareReport()
         rep.header = msg.header
         rep.hop_index = r.hop_index
-        rep.section_names = self.names
+        rep.section_names = list(self.mon.section)
         rep.section_state = [float(v) for v in r.section_state]
         rep.fixed_point = [float(v) for v in r.fixed_point]
         rep.jacobian = [float(v) for v in np.asarray(r.jacobian).ravel()]

@@ -1,10 +1,13 @@
-"""Message conversions of hopper_control (needs ROS): estimator output -> HopState/HopEvent."""
+"""Message conversions of hopper_control (needs ROS): estimator output -> HopState/HopEvent,
+controller command -> ActuatorCommand."""
 
 from __future__ import annotations
 
 import math
 
-from hopper_msgs.msg import HopEvent, HopState
+from hopper_msgs.msg import ActuatorCommand, HopEvent, HopState
+
+from .controller import Command
 
 EVENT_CODES = {
     "touchdown": HopEvent.TOUCHDOWN,
@@ -44,3 +47,16 @@ def hop_event_msg(kind: str, before, after, state: HopState) -> HopEvent:
     e.domain_after = int(after)
     e.state = state
     return e
+
+
+def command_msg(c: Command, stamp, seq: int) -> ActuatorCommand:
+    """The controller's command, stamped with the sample it answers."""
+    m = ActuatorCommand()
+    m.header.stamp = stamp
+    m.mode = ActuatorCommand.MODE_FORCE if c.enabled else ActuatorCommand.MODE_DISABLED
+    m.source = int(c.source)
+    m.sequence = seq
+    m.force = c.force
+    m.force_feedforward = c.feedforward
+    m.force_feedback = c.feedback
+    return m

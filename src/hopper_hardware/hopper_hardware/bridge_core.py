@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hopper_description.actuator import NONFINITE, OK, ActuatorLimits
 from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
@@ -54,32 +55,6 @@ COUNTERS = (
 )
 
 
-class ThermalModel:
-    """I^2 t model of the winding: theta' = ((I/I_cont)^2 - theta) / tau.
-
-    theta = 1 is the steady temperature rise at the continuous current, the most allowed.
-    Above ``derate_start`` the current limit falls linearly from the peak to the continuous
-    current, which it reaches at theta = 1; holding the continuous current keeps theta <= 1.
-    """
-
-    def __init__(self, i_peak: float, i_cont: float, tau: float, derate_start: float = 0.8):
-        self.i_peak, self.i_cont, self.tau = i_peak, i_cont, tau
-        self.derate_start = derate_start
-        self.theta = 0.0
-
-    def update(self, current: float, dt: float):
-        """Advance by dt [s] with the current [A] held (exact for a constant current)."""
-        target = (current / self.i_cont) ** 2
-        self.theta = target + (self.theta - target) * math.exp(-max(dt, 0.0) / self.tau)
-
-    def limit(self) -> float:
-        """The current limit [A] now."""
-        if self.theta <= self.derate_start:
-            return self.i_peak
-        s = min(1.0, (self.theta - self.derate_start) / (1.0 - self.derate_start))
-        return self.i_peak - s * (self.i_peak - self.i_cont)
-
-
 @dataclass
 class BridgeConfig:
     peer_host: str = "127.0.0.1"
@@ -105,10 +80,7 @@ class BridgeCore:
     def __init__(self, params, cfg: BridgeConfig | None = None):
         self.cfg = cfg or BridgeConfig()
         self.cal = Calibration.from_params(params)
-        k = params.motor_k_force
-        self.thermal = ThermalModel(
-            params.f_peak / k, params.f_continuous / k, params.motor_thermal_tau
-        )
+        self.limits = ActuatorLimits(params)  # NaN, peak and thermal limits of every command
         self.counters = dict.fromkeys(COUNTERS, 0)
         self.active = False  # lifecycle: actuation allowed
         self.link_ok = False
@@ -120,7 +92,6 @@ class BridgeCore:
         self._offset: float | None = None  # bridge clock - board clock [s] (minimum seen)
         self._last_board = -math.inf  # newest board stamp [s]
         self.setpoint_ma = 0  # last setpoint put on the wire
-        self._thermal_t: float | None = None
         self.last_cmd_echo = 0
         self.last_flags = 0
         self.latency_samples: list[float] = []  # command send -> echoed by the board [s]
@@ -188,8 +159,11 @@ class BridgeCore:
         ``safe``: the controller's own safe-state command (not an answer to a sample)."""
         c = self.counters
         c["commands"] += 1
-        if not math.isfinite(force):
-            c["cmd_rejected_nonfinite"] += 1
+        self.limits.advance(now)
+        f = self.limits.limited(force)
+        if self.limits.verdict != OK:
+            c["cmd_" + self.limits.verdict] += 1
+        if self.limits.verdict == NONFINITE:
             return self._frame(0, now, safe=True)
         self._last_cmd = now
         if not self.active:
@@ -197,15 +171,7 @@ class BridgeCore:
             return self._frame(0, now, safe=safe)
         if not self.link_ok:
             return self._frame(0, now, safe=True)
-        self._heat(now)
-        want = 1e3 * force / self.cal.k_force
-        peak = self.cal.limit_ma
-        lim = min(peak, int(1e3 * self.thermal.limit()))
-        if abs(want) > peak:
-            c["cmd_clamped_peak"] += 1
-        elif abs(want) > lim:
-            c["cmd_derated_thermal"] += 1
-        return self._frame(max(-lim, min(lim, round(want))), now, safe=safe)
+        return self._frame(self.cal.current_ma(f), now, safe=safe)
 
     def tick(self, now: float) -> bytes | None:
         """Called often (every few ms): link and command watchdogs; a frame to send or None."""
@@ -231,7 +197,7 @@ class BridgeCore:
         return self.active and self.link_ok
 
     def _frame(self, current_ma: int, now: float, safe: bool = False) -> bytes:
-        self._heat(now)
+        self.limits.hold(self.cal.force(current_ma), now)  # the winding heats with what is sent
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
         flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)
@@ -244,8 +210,3 @@ class BridgeCore:
             for k in list(self._sent_at)[:500]:
                 del self._sent_at[k]
         return frame
-
-    def _heat(self, now: float):
-        if self._thermal_t is not None:
-            self.thermal.update(1e-3 * self.setpoint_ma, now - self._thermal_t)
-        self._thermal_t = now

@@ -32,7 +32,6 @@ import sys
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
@@ -42,10 +41,16 @@ from hopper_description.parameters import ParameterError, default_params, load_p
 from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.wire import F_ENABLED
 from hopper_msgs.msg import ActuatorCommand
-from hopper_ros.node_util import declare, init_ros, qos_best_effort, qos_latched, qos_stream
-from hopper_ros.ros_conversions import params_to_msg
+from hopper_ros.node_util import (
+    declare,
+    qos_best_effort,
+    qos_latched,
+    qos_stream,
+    run_node,
+    time_msg,
+)
+from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
 
-JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
 NAN3 = [math.nan] * 3
 
 
@@ -166,6 +171,11 @@ class BridgeNode(LifecycleNode):
             self._send(frame)
             time.sleep(0.001)
 
+    def leave_safe(self):
+        """Whatever the state: zero current, disabled, link closed."""
+        if self.core is not None:
+            self._close()
+
     def _close(self):
         self._safe_state()
         self._running = False
@@ -218,16 +228,9 @@ class BridgeNode(LifecycleNode):
                 sample = self.core.receive(data, addr, now)
             if sample is None:
                 continue
-            js = JointState()
-            t = sample.stamp + wall_minus_mono
-            js.header.stamp.sec = int(t)
-            js.header.stamp.nanosec = int((t - int(t)) * 1e9)
-            js.name = JOINTS
-            js.position = list(sample.positions)
-            js.velocity = NAN3
-            js.effort = [0.0, sample.force, 0.0]
             if math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1]):
-                self.pub_js.publish(js)
+                stamp = time_msg(sample.stamp + wall_minus_mono)
+                self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
 
     def on_command(self, msg: ActuatorCommand):
         force = msg.force if msg.mode == ActuatorCommand.MODE_FORCE else 0.0
@@ -245,7 +248,8 @@ class BridgeNode(LifecycleNode):
         with self._lock:
             c = dict(self.core.counters)
             link_ok, active = self.core.link_ok, self.core.active
-            theta, lim = self.core.thermal.theta, self.core.thermal.limit()
+            theta = self.core.limits.thermal.theta
+            lim = self.core.limits.limit() / self.core.cal.k_force
             lat = sorted(self.core.latency_samples[-1000:])
             board_enabled = bool(self.core.last_flags & F_ENABLED)
         st = DiagnosticStatus(name=f"{self.get_name()}: link", hardware_id="hopper_board")
@@ -269,26 +273,7 @@ class BridgeNode(LifecycleNode):
 
 
 def main(args=None):
-    import signal
-
-    from hopper_ros.node_util import make_executor
-
-    init_ros(args)
-    stop = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
-    node = BridgeNode()
-    ex = make_executor()
-    ex.add_node(node)
-    try:
-        while rclpy.ok() and not stop:
-            ex.spin_once(timeout_sec=0.1)
-    finally:
-        # Whatever the state: zero current, disabled, link closed, before the process ends.
-        if node.core is not None:
-            node._close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(BridgeNode, args)
 
 
 if __name__ == "__main__":

@@ -7,8 +7,9 @@ import zlib
 import numpy as np
 import pytest
 
+from hopper_description.actuator import ThermalModel
 from hopper_description.parameters import default_params
-from hopper_hardware.bridge_core import BridgeConfig, BridgeCore, ThermalModel
+from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.hardware_emulator import Board
 from hopper_hardware.wire import (
     C_ENABLE,
@@ -193,7 +194,7 @@ def test_link_loss_is_safe_and_recovers():
 
 
 def test_thermal_model_derates_to_the_continuous_current():
-    th = ThermalModel(i_peak=22.5, i_cont=3.75, tau=30.0)
+    th = ThermalModel(f_peak=22.5, f_cont=3.75, tau=30.0)
     assert th.limit() == 22.5
     t = 0.0
     while t < 600.0:  # demand the peak for ten minutes, get what the limit allows

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hopper_control.optimal_hop import OptimalHop
-from hopper_description.model import HopperModel
+from hopper_description import metrics
+from hopper_description.model import STATE_NAMES, HopperModel, S
 from hopper_sim.hybrid import HybridSimulator, Playback, ZeroOrderHold
 
 SECTION_FREE = ("z_b", "y", "delta", "yd", "deltad")
@@ -31,17 +32,15 @@ def section_names(x_apex) -> tuple[str, ...]:
 
 
 def to_section(x, names) -> np.ndarray:
-    idx = {"z_b": 0, "y": 1, "delta": 2, "yd": 4, "deltad": 5}
-    return np.array([x[idx[n]] for n in names])
+    return np.array([x[STATE_NAMES.index(n)] for n in names])
 
 
 def from_section(model: HopperModel, s, names) -> np.ndarray:
-    idx = {"z_b": 0, "y": 1, "delta": 2, "yd": 4, "deltad": 5}
     x = np.zeros(6)
     for n, v in zip(names, s, strict=True):
-        x[idx[n]] = v
+        x[STATE_NAMES.index(n)] = v
     M0 = model.M[0]
-    x[3] = -(M0[1] * x[4] + M0[2] * x[5]) / M0[0]  # zero total momentum
+    x[S.ZD_B] = -(M0[1] * x[S.YD] + M0[2] * x[S.DELTAD]) / M0[0]  # zero total momentum
     return x
 
 
@@ -134,13 +133,10 @@ def _jacobian(P, s0, eps, names):
 def efficiency(model: HopperModel, hop: OptimalHop) -> dict:
     """E_mech = int |u y'| dt and E_elec = int |I V| dt over the optimal hop, and their
     efficiencies against the energy a hop loses with zero force from the same apex."""
-    p = model.params
     t, x, u, _ = hop.dense(model, 1e-4)
-    yd = x[:, 4]
-    current = u / p.motor_k_force
-    voltage = p.motor_resistance * current + p.motor_k_emf * yd
-    e_mech = float(np.trapezoid(np.abs(u * yd), t))
-    e_elec = float(np.trapezoid(np.abs(current * voltage), t))
+    yd = x[:, S.YD]
+    e_mech = metrics.mechanical_energy(t, u, yd)
+    e_elec = metrics.electrical_energy(model.params, t, u, yd)
     x0 = hop.apex_state
     sim = HybridSimulator(model, x0)
     sim.run(ZeroOrderHold([], 1e-3), t_end=3.0, max_apex=1, record=False)

@@ -181,21 +181,45 @@ def spin_until_shutdown(ex):
         pass
 
 
-def run_node(factory, args=None, **kwargs):
-    """Create the node, spin it, and shut down cleanly on SIGINT or SIGTERM."""
+def leave_safe(node) -> None:
+    """The one shutdown hook of every hopper node, plain or lifecycle: ``leave_safe()`` puts
+    the robot in its safe state (a last disabled command, zero current and the link closed).
+    (Not ``on_shutdown``: that is a lifecycle transition callback of LifecycleNode.)"""
+    hook = getattr(node, "leave_safe", None)
+    if hook is not None:
+        try:
+            hook()
+        except Exception as e:  # the process is ending: report, and go on with the others
+            print(f"{node.get_name()}: leave_safe failed: {e}", file=sys.stderr, flush=True)
+
+
+def run_nodes(factories, args=None) -> None:
+    """Create the nodes, spin them on one executor until SIGINT or SIGTERM, then leave each
+    safe and shut down. A node that fails to start ends the process with exit code 2."""
     init_ros(args)
+    nodes = []
     try:
-        node = factory(**kwargs)
+        for factory in factories:
+            nodes.append(factory())
     except Exception as e:
         print(f"{getattr(factory, '__name__', factory)}: {e}", flush=True)
+        for n in nodes:
+            leave_safe(n)
+            n.destroy_node()
         rclpy.try_shutdown()
         raise SystemExit(2) from e
     ex = make_executor()
-    ex.add_node(node)
+    for n in nodes:
+        ex.add_node(n)
     try:
         spin_until_shutdown(ex)
     finally:
-        if hasattr(node, "on_shutdown"):
-            node.on_shutdown()
-        node.destroy_node()
+        for n in nodes:
+            leave_safe(n)
+            n.destroy_node()
         rclpy.try_shutdown()
+
+
+def run_node(factory, args=None, **kwargs) -> None:
+    """One node in its own process (see :func:`run_nodes`)."""
+    run_nodes([lambda: factory(**kwargs)], args)

@@ -1,7 +1,12 @@
-"""Conversions between the parameter set and hopper_msgs/HopperParameters (needs ROS)."""
+"""Message conversions shared by the hopper nodes: the parameter set <->
+hopper_msgs/HopperParameters, the robot interface's sample <-> sensor_msgs/JointState."""
 
 from __future__ import annotations
 
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from hopper_description.model import JOINT_NAMES
 from hopper_description.parameters import NAMES, HopperParams, params_from_dict
 from hopper_msgs.msg import HopperParameters
 
@@ -20,3 +25,30 @@ def params_from_msg(msg: HopperParameters) -> HopperParams:
     """Validated parameters from a message (the same checks as a YAML file)."""
     data = {"model": msg.model, **{n: getattr(msg, n) for n in NAMES}}
     return params_from_dict(data, source=f"robot_parameters ({msg.source})")
+
+
+def joint_state_msg(stamp, positions, velocities, force: float) -> JointState:
+    """The robot interface's sample: q [m], q' [m/s] (NaN where not measured) in the model's
+    joint order, the motor force [N] as the mover joint's effort."""
+    js = JointState()
+    js.header.stamp = stamp
+    js.name = list(JOINT_NAMES)
+    js.position = [float(v) for v in positions]
+    js.velocity = [float(v) for v in velocities]
+    js.effort = [0.0, float(force), 0.0]
+    return js
+
+
+def joint_state_sample(msg: JointState) -> tuple[np.ndarray, np.ndarray, float]:
+    """(q [m], q' [m/s], motor force [N]) of a JointState in the model's joint order, whatever
+    the message's order; NaN velocities when the message carries none."""
+    names = list(msg.name)
+    idx = [names.index(j) for j in JOINT_NAMES]
+    pos = np.array([msg.position[i] for i in idx], dtype=float)
+    vel = (
+        np.array([msg.velocity[i] for i in idx], dtype=float)
+        if len(msg.velocity) == len(names)
+        else np.full(3, np.nan)
+    )
+    u = float(msg.effort[idx[1]]) if len(msg.effort) == len(names) else 0.0
+    return pos, vel, u

@@ -1,0 +1,181 @@
+"""The simulator behind the robot interface, ROS-free: command intake, lockstep and real-time
+stepping, perturbations, sensing and the true state (the simulator node only converts messages).
+
+* Every command passes the one actuator-limits piece (NaN rejected, f_peak clamp, thermal
+  derating); a disabled motor applies zero force.
+* Lockstep: a command advances the simulation one control period only if it answers the
+  current sample (its stamp equals the sample's time); a controller's own safe stop holds zero
+  force without stepping.
+* Real time: the last command is held (zero-order hold); a watchdog zeroes it when commands
+  stop for ``watchdog_timeout`` [s] of wall time.
+* Perturbations: a kick of the state at the next apex (requested), or every n apexes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hopper_description.actuator import OK, ActuatorLimits
+from hopper_description.model import BOTTOM, GROUND, STOP, HopperModel, S
+from hopper_description.parameters import HopperParams, ParameterError
+
+from .hybrid import HybridSimulator, apex_state
+from .sensors import SensorConfig, SensorModel
+
+COUNTERS = (
+    "commands",
+    "cmd_rejected_nonfinite",
+    "cmd_clamped_peak",
+    "cmd_derated_thermal",
+    "stale",
+    "watchdog_zeroed",
+    "resent",
+    "disabled",
+    "safe_commands",
+)
+PERTURB_MAX = 0.1  # [m] largest position kick a caller may ask for
+
+
+@dataclass
+class SimConfig:
+    period: float = 1e-3  # [s] control period
+    clearance: float = 0.3  # [m] initial apex
+    watchdog_timeout: float = 0.02  # [s] real time: zero force when commands stop
+    perturb_every: int = 0  # apexes between automatic kicks (0: never)
+    perturb_size: float = 0.005  # [m] automatic kick of the body height, alternating sign
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+
+
+@dataclass
+class Truth:
+    """The true state at a sample: what ground_truth carries."""
+
+    t: float  # [s] simulated time
+    x: np.ndarray  # (6,) q, q'
+    domain: int
+    hop_index: int
+    time_since_touchdown: float  # [s], NaN before the first touchdown
+    foot_height: float  # [m], >= 0
+    ground_force: float  # [N]
+    hardstop_force: float  # [N], stop minus bottom
+    energy: float  # [J]
+    force: float  # [N] applied motor force
+
+
+class SimulatorCore:
+    def __init__(self, params: HopperParams, cfg: SimConfig | None = None):
+        self.cfg = cfg or SimConfig()
+        self.counters = dict.fromkeys(COUNTERS, 0)
+        self._pending_kick: tuple[np.ndarray, np.ndarray] | None = None
+        self.load(params, self.cfg.clearance)
+        self.sensors = SensorModel(params, self.cfg.sensors)
+
+    # -- set-up -------------------------------------------------------------------------------
+    def load(self, params: HopperParams, clearance: float):
+        """(Re)start at rest at an apex of ``clearance`` [m], with these parameters."""
+        if not 0.0 <= clearance <= 1.0:
+            raise ParameterError(f"apex_clearance {clearance} m outside [0, 1] m")
+        self.params = params
+        self.model = HopperModel(params)
+        self.limits = ActuatorLimits(params)
+        self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
+        self.k = 0  # samples since the start
+        self.force = 0.0  # [N] applied
+        self.apexes = 0
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the current sample [s]."""
+        return self.k * self.cfg.period
+
+    # -- commands -----------------------------------------------------------------------------
+    def command(self, force: float, enabled: bool = True) -> float:
+        """Take a command: the force [N] applied from now on (within the actuator limits)."""
+        self.counters["commands"] += 1
+        if not enabled:
+            self.counters["disabled"] += 1
+            self.force = self.limits.apply(0.0, self.t)
+            return self.force
+        self.force = self.limits.apply(force, self.t)
+        if self.limits.verdict != OK:
+            self.counters["cmd_" + self.limits.verdict] += 1
+        return self.force
+
+    def answers_current_sample(self, stamp: float) -> bool:
+        """Lockstep: does a command stamped ``stamp`` [s] answer the current sample?"""
+        if abs(stamp - self.t) > 0.25 * self.cfg.period:
+            self.counters["stale"] += 1
+            return False
+        return True
+
+    def safe_stop(self):
+        """A controller's own safe stop: zero force, not an answer to the sample."""
+        self.counters["safe_commands"] += 1
+        self.force = self.limits.apply(0.0, self.t)
+
+    def watchdog(self, since_last_command: float):
+        """Real time: zero the force if no command came for the watchdog timeout [s]."""
+        if since_last_command > self.cfg.watchdog_timeout and self.force != 0.0:
+            self.counters["watchdog_zeroed"] += 1
+            self.force = self.limits.apply(0.0, self.t)
+
+    # -- physics ------------------------------------------------------------------------------
+    def step(self) -> int:
+        """Advance one control period with the applied force; returns the apexes passed."""
+        events = self.sim.advance(self.force, self.cfg.period, record=False)
+        self.k += 1
+        n = sum(1 for e in events if e.kind == "apex")
+        if n:
+            self._on_apex(n)
+        return n
+
+    def request_perturbation(self, dq, dqd):
+        """Kick the state by (dq [m], dqd [m/s]) at the next apex; raises ValueError if not
+        finite or beyond PERTURB_MAX."""
+        dq, dqd = np.array(dq, float).reshape(3), np.array(dqd, float).reshape(3)
+        if not (np.all(np.isfinite(dq)) and np.all(np.isfinite(dqd))):
+            raise ValueError("dq and dqd must be finite")
+        if np.abs(dq).max() > PERTURB_MAX:
+            raise ValueError(f"dq must be within {PERTURB_MAX} m")
+        self._pending_kick = (dq, dqd)
+
+    def _on_apex(self, n: int):
+        self.apexes += n
+        c = self.cfg
+        kick = None
+        if self._pending_kick is not None:
+            kick, self._pending_kick = self._pending_kick, None
+        elif c.perturb_every and self.apexes % c.perturb_every == 0:
+            sign = 1.0 if (self.apexes // c.perturb_every) % 2 else -1.0
+            kick = (np.array([sign * c.perturb_size, 0.0, 0.0]), np.zeros(3))
+        if kick is not None:
+            x = self.sim.x
+            x[:3] += kick[0]
+            x[3:] += kick[1]
+            x[S.Y] = min(max(x[S.Y], 0.0), self.params.y_stroke)  # stays within its travel
+            self.sim.reset(x, None, self.sim.t)
+
+    # -- outputs ------------------------------------------------------------------------------
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        """Sensor reading (positions [m], velocities [m/s]; NaN where nothing is measured)."""
+        return self.sensors.measure(self.sim.x)
+
+    def truth(self) -> Truth:
+        m, d, x = self.model, self.sim.domain, self.sim.x
+        f = m.contact_forces(x[:3], x[3:], self.force, d)
+        td = self.sim.t_touchdown
+        return Truth(
+            t=self.t,
+            x=x,
+            domain=int(d),
+            hop_index=self.sim.hops,
+            time_since_touchdown=self.sim.t - td if td is not None else math.nan,
+            foot_height=max(0.0, m.foot_height(x[:3])),
+            ground_force=float(f[GROUND]),
+            hardstop_force=float(f[STOP] - f[BOTTOM]),
+            energy=m.energy(x[:3], x[3:]).total,
+            force=self.force,
+        )
