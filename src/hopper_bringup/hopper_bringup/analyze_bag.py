@@ -2,8 +2,9 @@
 
     analyze_bag --bag runs/bag1 --out runs/report [--trajectory trajectories/double_0.30.npz]
 
-Reads hop_events, hop_state, joint_states and robot_parameters (no ground truth: the same works
-for a bag of the real robot) and writes ``hops.csv`` and ``hops.md`` (apex height and clearance,
+Reads hop_events, hop_state, joint_states, robot_parameters and ground_truth when recorded (the
+same works for a bag of the real robot, which has none) through the run evaluation the bringup
+uses and writes ``hops.csv`` and ``hops.md`` (apex height and clearance,
 touchdown and lift-off times, stance duration, peak force, mechanical and electrical energy per
 hop), ``phase_portrait.png`` (z_b' against z_b over all hops, the optimal trajectory overlaid
 when given, as the paper's Fig. 6) and ``force_deflection.png``. A bad or truncated bag gives a
@@ -14,17 +15,17 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 from rosbags.rosbag2 import Reader
 
-from hopper_description import metrics
+from hopper_control.ros_conversions import EVENT_KINDS
 
+from .evaluation import RunEvaluation
 from .record import hopper_typestore
-
-TOUCHDOWN, LIFTOFF, APEX = 1, 2, 5
 
 
 class BagError(RuntimeError):
@@ -37,7 +38,7 @@ def stamp(h) -> float:
 
 def read_bag(path: Path) -> dict:
     ts = hopper_typestore()
-    wanted = {"/hop_events", "/hop_state", "/joint_states", "/robot_parameters"}
+    wanted = {"/hop_events", "/hop_state", "/joint_states", "/robot_parameters", "/ground_truth"}
     data = {k: [] for k in wanted}
     try:
         with Reader(path) as rd:
@@ -57,41 +58,36 @@ def read_bag(path: Path) -> dict:
 
 
 def per_hop(data: dict) -> list[dict]:
+    """The run's evaluation from the bag: one row per hop with a touchdown before its apex."""
     par = data["/robot_parameters"][-1] if data["/robot_parameters"] else None
-    hs = data["/hop_state"]
-    t = np.array([stamp(m.header) for m in hs])
-    u = np.array([m.actuator_force for m in hs])
-    yd = np.array([m.qd[1] for m in hs])
-    order = np.argsort(t, kind="stable")
-    t, u, yd = t[order], u[order], yd[order]
-    ev = sorted(data["/hop_events"], key=lambda m: stamp(m.header))
-    tds = [stamp(m.header) for m in ev if m.event == TOUCHDOWN]
+    ev = RunEvaluation(target=float("nan"), keep_samples=True)
+    for m in sorted(data["/ground_truth"], key=lambda m: stamp(m.header)):
+        ev.truth(stamp(m.header), m.domain, m.hop_index, m.foot_height)
+    for m in data["/hop_state"]:
+        ev.estimate(stamp(m.header), m.domain, m.actuator_force, m.qd[1])
+    for m in data["/hop_events"]:
+        s = m.state
+        kind = EVENT_KINDS.get(m.event, "unknown")
+        ev.event(stamp(m.header), kind, m.hop_index, s.foot_height, s.q[0], s.energy)
     rows = []
-    for m in ev:
-        if m.event != APEX or m.hop_index == 0:
+    for r in ev.hops(par):
+        if r["hop"] == 0 or math.isnan(r["touchdown_s"]):
             continue
-        t_ap = stamp(m.header)
-        td = [x for x in tds if x < t_ap]
-        if not td:
-            continue
-        t_td = td[-1]
-        lo = [stamp(e.header) for e in ev if e.event == LIFTOFF and t_td < stamp(e.header) < t_ap]
-        prev = [stamp(e.header) for e in ev if e.event == APEX and stamp(e.header) < t_td]
-        t0 = prev[-1] if prev else t[0]
-        sel = (t >= t0) & (t <= t_ap)
         row = {
-            "hop": m.hop_index,
-            "apex_time_s": t_ap,
-            "apex_height_m": m.state.q[0],
-            "apex_clearance_m": m.state.foot_height,
-            "touchdown_s": t_td,
-            "liftoff_s": lo[0] if lo else float("nan"),
-            "stance_s": (lo[0] - t_td) if lo else float("nan"),
-            "peak_force_N": float(np.abs(u[sel]).max()) if sel.any() else float("nan"),
-            "E_mech_J": metrics.mechanical_energy(t[sel], u[sel], yd[sel]),
+            "hop": r["hop"],
+            "apex_time_s": r["t_s"],
+            "apex_height_m": r["apex_height_est_m"],
+            "apex_clearance_m": r["apex_clearance_est_m"],
+            "touchdown_s": r["touchdown_s"],
+            "liftoff_s": r["liftoff_s"],
+            "stance_s": r["stance_s"],
+            "peak_force_N": r["peak_force_N"],
+            "E_mech_J": r["mechanical_work_J"],
         }
-        if par is not None and sel.any():
-            row["E_elec_J"] = metrics.electrical_energy(par, t[sel], u[sel], yd[sel])
+        if "electrical_energy_J" in r:
+            row["E_elec_J"] = r["electrical_energy_J"]
+        if r["apex_clearance_true_m"] is not None:
+            row["apex_clearance_true_m"] = r["apex_clearance_true_m"]
         rows.append(row)
     return rows
 

@@ -1,7 +1,7 @@
 """``composed``: the simulator (or, with ``--backend hardware``, the hardware bridge), estimator,
 controller and monitor nodes in one process with one EventsExecutor (lower latency and CPU than
 separate processes). ``--config`` takes the JSON the bringup builds:
-{"sim": {...}, "estimator": {...}, "controller": {...}, "monitor": {...}}."""
+{"robot": {...}, "estimator": {...}, "controller": {...}, "monitor": {...}}."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from hopper_ros.node_util import run_nodes
 from hopper_sim.sim_node import SimulatorNode
 
 CLASSES = {
-    "sim": SimulatorNode,
+    "robot": SimulatorNode,
     "estimator": EstimatorNode,
     "controller": ControllerNode,
     "monitor": MonitorNode,
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", choices=("sim", "hardware"), default="sim")
     a, rest = ap.parse_known_args(argv)
     cfg = json.loads(a.config)
-    classes = dict(CLASSES, sim=BridgeNode) if a.backend == "hardware" else CLASSES
+    classes = dict(CLASSES, robot=BridgeNode) if a.backend == "hardware" else CLASSES
     run_nodes([partial(cls, **cfg.get(name, {})) for name, cls in classes.items()], rest)
     return 0
 

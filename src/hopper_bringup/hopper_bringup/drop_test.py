@@ -10,8 +10,7 @@ current, and the recorder writes ``<out>/drop_<height>`` (MCAP) until the simula
 from __future__ import annotations
 
 import argparse
-import signal
-import subprocess
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,55 +18,40 @@ from pathlib import Path
 import rclpy
 from rosgraph_msgs.msg import Clock
 
-from .bringup import NODES, executable, ros_args
+from .graph import GraphOptions, build_graph
+from .supervisor import StartError, Supervisor
 
 
 def run_drop(height: float, seconds: float, bag: Path, model: str, params, env) -> int:
-    rec = subprocess.Popen(
-        [
-            *executable("hopper_bringup", "record"),
-            "--out",
-            str(bag),
-            "--topics",
-            "joint_states,robot_parameters,ground_truth",
-        ],
-        env=env,
-        stdout=subprocess.PIPE,
-        text=True,
+    """One drop: the graph of the bringup with the controller at zero current, recorded."""
+    o = GraphOptions(
+        model=model,
+        params=params,
+        initial_clearance=height,
+        mode="lockstep",
+        controller_mode="zero",
+        record=bag,
+        record_topics="joint_states,robot_parameters,ground_truth",
+        monitor=False,
     )
-    if not rec.stdout.readline().startswith("record: writing"):
-        return 1
-    sim = {
-        "model": model,
-        "mode": "lockstep",
-        "initial_clearance": height,
-        "min_subscribers": 2,
-        "min_truth_subscribers": 1,
-    }
-    if params:
-        sim["parameter_file"] = str(params)
-    cfg = {"sim": sim, "estimator": {}, "controller": {"mode": "zero"}}
-    procs = [
-        subprocess.Popen([*executable(*NODES[n]), *ros_args(cfg[n])], env=env)
-        for n in ("sim", "estimator", "controller")
-    ]
     node = rclpy.create_node("drop_test")
     t_sim = [0.0]
     node.create_subscription(
         Clock, "/clock", lambda m: t_sim.__setitem__(0, m.clock.sec + 1e-9 * m.clock.nanosec), 10
     )
-    t0 = time.monotonic()
-    while t_sim[0] < seconds and time.monotonic() - t0 < 60 + 10 * seconds:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    node.destroy_node()
-    for p in procs:
-        p.send_signal(signal.SIGINT)
-    codes = [p.wait(10) for p in procs]
-    time.sleep(0.3)
-    rec.send_signal(signal.SIGINT)
-    codes.append(rec.wait(20))
+    sup = Supervisor(build_graph(o), env, node)
+    try:
+        sup.start()
+        t0 = time.monotonic()
+        while t_sim[0] < seconds and time.monotonic() - t0 < 60 + 10 * seconds:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except StartError as e:
+        print(f"drop_test: {e}", file=sys.stderr)
+    finally:
+        sup.stop()
+        node.destroy_node()
     print(f"drop_test: {height:.3f} m -> {bag} ({t_sim[0]:.2f} s simulated)", flush=True)
-    return 0 if all(c in (0, -2) for c in codes) and t_sim[0] >= seconds else 1
+    return 0 if not sup.failed() and t_sim[0] >= seconds else 1
 
 
 def main(argv=None) -> int:
@@ -80,8 +64,6 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     heights = [float(h) for h in a.heights.split(",")]
     a.out.mkdir(parents=True, exist_ok=True)
-    import os
-
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     rclpy.init()
     try:

@@ -5,19 +5,14 @@ from __future__ import annotations
 
 import math
 
+from hopper_description.model import EVENT_IMPACT, EVENT_RELEASE
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopState
 
 from .controller import Command
 
-EVENT_CODES = {
-    "touchdown": HopEvent.TOUCHDOWN,
-    "liftoff": HopEvent.LIFTOFF,
-    "unlock": HopEvent.UNLOCK,
-    "lock": HopEvent.LOCK,
-    "apex": HopEvent.APEX,
-    "bottom_strike": HopEvent.BOTTOM_STRIKE,
-    "bottom_release": HopEvent.BOTTOM_RELEASE,
-}
+# Event names of the model (and "apex") -> HopEvent codes: the constant of the same name.
+EVENT_CODES = {k: getattr(HopEvent, k.upper()) for k in (*EVENT_IMPACT, *EVENT_RELEASE, "apex")}
+EVENT_KINDS = {v: k for k, v in EVENT_CODES.items()}
 
 
 def hop_state_msg(out, stamp, u: float) -> HopState:

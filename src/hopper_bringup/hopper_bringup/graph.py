@@ -1,0 +1,170 @@
+"""The declarative description of a hopper graph: which processes, in which start order, with
+which parameters. One description serves the separate-process mode (each node its own process,
+``ros2 run`` style) and the composed mode (the nodes in one process, one executor).
+
+Roles: ``board`` (the hardware emulator, when no robot is named), ``recorder``, ``robot`` (the
+robot interface: simulator node or hardware bridge), ``estimator``, ``controller``, ``monitor``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# The nodes that can share a process (composed mode), in start order.
+COMPOSABLE = ("robot", "estimator", "controller", "monitor")
+ROBOT = {  # backend -> the robot interface's (package, executable, node name)
+    "sim": ("hopper_sim", "sim_node", "hopper_sim"),
+    "hardware": ("hopper_hardware", "bridge_node", "hopper_bridge"),
+}
+
+
+@dataclass
+class NodeSpec:
+    role: str
+    package: str
+    executable: str
+    parameters: dict = field(default_factory=dict)  # ROS parameters (--ros-args -p)
+    args: list[str] = field(default_factory=list)  # plain arguments (processes without ROS args)
+    node_name: str | None = None  # the ROS node, for lifecycle transitions
+    lifecycle: bool = False  # configured and activated by the supervisor
+
+    def command(self) -> list[str]:
+        cmd = [*executable(self.package, self.executable), *self.args]
+        return cmd + ros_args(self.parameters) if self.parameters else cmd
+
+
+def executable(pkg: str, exe: str) -> list[str]:
+    """The installed executable lib/<pkg>/<exe> (what `ros2 run` would start); the module of
+    the same name when the package is not installed (a source tree on PYTHONPATH)."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+        if path.exists():
+            return [str(path)]
+    except Exception:
+        pass
+    return [sys.executable, "-m", f"{pkg}.{exe}"]
+
+
+def ros_args(params: dict) -> list[str]:
+    out = ["--ros-args"]
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+@dataclass
+class GraphOptions:
+    """What a user chooses; :func:`build_graph` turns it into processes."""
+
+    model: str = "double"
+    params: Path | None = None  # YAML parameter file
+    clearance: float = 0.3  # [m] target
+    initial_clearance: float = 0.3  # [m]
+    mode: str = "lockstep"  # lockstep | realtime (the simulator backend)
+    backend: str = "sim"  # sim | hardware
+    board_host: str | None = None  # a real robot's board; None: start the emulator
+    board_port: int = 27000
+    bridge_port: int = 27001
+    emulator_args: list[str] = field(default_factory=list)
+    truth_log: Path | None = None  # the emulator's true apexes
+    pd: bool = False
+    kp: float = 1000.0
+    kd: float = 60.0
+    controller_mode: str = "playback"  # playback | zero
+    sensor_set: str = "full"
+    seed: int = 0
+    control_period: float = 1e-3
+    actuation_delay: float = 0.0
+    perturb_every: int = 0
+    trajectory_dir: Path = Path("out/trajectories")
+    record: Path | None = None  # bag directory
+    record_topics: str | None = None
+    storage: str = "mcap"
+    truth_listeners: int = 0  # ground_truth subscribers the lockstep start waits for
+    monitor: bool = True
+    composed: bool = False
+
+
+def build_graph(o: GraphOptions) -> list[NodeSpec]:
+    """The processes of a graph in start order (the board and recorder first, so that the
+    first messages are kept and the bridge finds its board)."""
+    hardware = o.backend == "hardware"
+    sim_time = not hardware and o.mode == "lockstep"
+    common = {"use_sim_time": sim_time, "control_period": o.control_period}
+    specs = []
+    if hardware and not o.board_host:
+        args = [
+            *("--model", o.model, "--port", str(o.board_port)),
+            *("--bridge-port", str(o.bridge_port), "--clearance", str(o.initial_clearance)),
+            *("--seed", str(o.seed), "--period", str(o.control_period), "--hold-until-enabled"),
+            *(["--truth-log", str(o.truth_log)] if o.truth_log else []),
+            *(["--params", str(o.params)] if o.params else []),
+            *o.emulator_args,
+        ]
+        specs.append(NodeSpec("board", "hopper_hardware", "hardware_emulator", args=args))
+    if o.record:
+        args = ["--out", str(o.record), "--storage", o.storage]
+        args += ["--counts", f"{o.record}.counts.json"]
+        args += ["--topics", o.record_topics] if o.record_topics else []
+        specs.append(NodeSpec("recorder", "hopper_bringup", "record", args=args))
+    pkg, exe, name = ROBOT[o.backend]
+    if hardware:
+        robot = {
+            "model": o.model,
+            "peer_host": o.board_host or "127.0.0.1",
+            "peer_port": o.board_port,
+            "local_port": o.bridge_port,
+        }
+    else:
+        robot = {
+            "model": o.model,
+            "mode": o.mode,
+            "initial_clearance": o.initial_clearance,
+            "sensor_set": o.sensor_set,
+            "seed": o.seed,
+            "perturb_every": o.perturb_every,
+            "control_period": o.control_period,
+            # Listeners the lockstep start waits for: joint_states the estimator and the
+            # recorder, ground_truth the recorder and the bringup's evaluation.
+            "min_subscribers": 1 + int(bool(o.record)),
+            "min_truth_subscribers": int(bool(o.record)) + o.truth_listeners,
+        }
+    if o.params:
+        robot["parameter_file"] = str(o.params)
+    specs.append(NodeSpec("robot", pkg, exe, robot, node_name=name, lifecycle=hardware))
+    specs.append(NodeSpec("estimator", "hopper_control", "estimator_node", dict(common)))
+    ctl = {"trajectory_dir": str(o.trajectory_dir), "clearance": o.clearance, **common}
+    if o.controller_mode != "playback":
+        ctl["mode"] = o.controller_mode
+    if o.actuation_delay:
+        ctl["actuation_delay"] = o.actuation_delay
+    if o.pd:
+        ctl.update(kp=o.kp, kd=o.kd)
+    specs.append(NodeSpec("controller", "hopper_control", "controller_node", ctl))
+    if o.monitor:
+        mon = {"target_clearance": o.clearance, **common}
+        specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
+    return compose(specs, o.backend) if o.composed else specs
+
+
+def compose(specs: list[NodeSpec], backend: str) -> list[NodeSpec]:
+    """The composable nodes as one process (``composed``), the others unchanged."""
+    nodes = [s for s in specs if s.role in COMPOSABLE]
+    config = {s.role: s.parameters for s in nodes}
+    robot = next(s for s in nodes if s.role == "robot")
+    one = NodeSpec(
+        "robot",
+        "hopper_bringup",
+        "composed",
+        args=["--config", json.dumps(config), "--backend", backend],
+        node_name=robot.node_name,
+        lifecycle=robot.lifecycle,
+    )
+    return [s for s in specs if s.role not in COMPOSABLE] + [one]

@@ -1,0 +1,122 @@
+"""The supervisor of a graph's processes: start in order, drive lifecycle nodes, notice a
+process that ended early, stop in the safe order, collect exit codes.
+
+Stop order: lifecycle nodes are deactivated first (the bridge disables the motor), then every
+node gets SIGINT; the board goes after the bridge has disabled it, the recorder last, after
+the nodes stopped publishing (its bag then holds everything they sent).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import rclpy
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+
+from hopper_ros.node_util import FORCED_EXIT
+
+from .graph import NodeSpec
+
+CLEAN_EXITS = (0, -signal.SIGINT, FORCED_EXIT)
+
+
+class StartError(RuntimeError):
+    pass
+
+
+class Supervisor:
+    def __init__(self, specs: list[NodeSpec], env: dict, node=None, log=print):
+        self.specs = specs
+        self.env = env
+        self.node = node  # an rclpy node for lifecycle services
+        self.log = log
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.codes: dict[str, int | str] = {}
+        self.recorder_output = ""
+
+    def start(self):
+        for s in self.specs:
+            recorder = s.role == "recorder"
+            out = subprocess.PIPE if recorder else None
+            p = subprocess.Popen(s.command(), env=self.env, stdout=out, text=recorder)
+            self.procs[s.role] = p
+            if recorder:  # wait for its subscriptions: the first messages are then kept
+                line = p.stdout.readline()
+                if not line.startswith("record: writing"):
+                    raise StartError(f"recorder failed to start: {line.strip()}")
+                time.sleep(1.0)
+
+    def change_state(self, spec: NodeSpec, transition: int, timeout=10.0) -> bool:
+        cli = self.node.create_client(ChangeState, f"{spec.node_name}/change_state")
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout):
+                return False
+            fut = cli.call_async(ChangeState.Request(transition=Transition(id=transition)))
+            rclpy.spin_until_future_complete(self.node, fut, timeout_sec=timeout)
+            return bool(fut.done() and fut.result() and fut.result().success)
+        finally:
+            self.node.destroy_client(cli)
+
+    def activate(self, ready=lambda: True, wait: float = 30.0) -> bool:
+        """Configure the lifecycle nodes, wait until ``ready()`` (for example the estimator
+        publishing), then activate them."""
+        ok = True
+        for s in (s for s in self.specs if s.lifecycle):
+            configured = self.change_state(s, Transition.TRANSITION_CONFIGURE)
+            t0 = time.monotonic()
+            while configured and not ready() and time.monotonic() - t0 < wait:
+                rclpy.spin_once(self.node, timeout_sec=0.05)
+            time.sleep(0.5)  # the controller's first hop_state too
+            active = configured and self.change_state(s, Transition.TRANSITION_ACTIVATE)
+            self.log(f"{s.role}: configured {configured}, ready {ready()}, active {active}")
+            ok &= active
+        return ok
+
+    def dead(self) -> dict[str, int]:
+        return {r: p.returncode for r, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self) -> dict[str, int | str]:
+        for s in self.specs:
+            if s.lifecycle and self.procs[s.role].poll() is None:
+                self.change_state(s, Transition.TRANSITION_DEACTIVATE)  # motor off
+        last = ("board", "recorder")
+        nodes = {r: p for r, p in self.procs.items() if r not in last}
+        for p in nodes.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for r, p in nodes.items():
+            self.codes[r] = self._wait(p)
+        for r in last:
+            p = self.procs.get(r)
+            if p is None:
+                continue
+            if r == "recorder":
+                time.sleep(0.5)
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+            self.codes[r] = self._wait(p, 20.0)
+            if r == "recorder" and p.stdout is not None:
+                self.recorder_output = p.stdout.read()
+        return self.codes
+
+    @staticmethod
+    def _wait(p: subprocess.Popen, timeout: float = 10.0):
+        try:
+            return p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            return "killed"
+
+    def failed(self) -> dict:
+        """Exit codes that are not a clean end (0, SIGINT, or a forced exit after the run)."""
+        return {r: c for r, c in self.codes.items() if c not in CLEAN_EXITS}
+
+    def forced(self) -> list[str]:
+        forced = sorted(r for r, c in self.codes.items() if c == FORCED_EXIT)
+        if forced:
+            print(f"warning: forced exit at shutdown: {forced}", file=sys.stderr)
+        return forced

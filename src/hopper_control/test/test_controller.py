@@ -1,0 +1,127 @@
+"""The playback/PD controller core, without ROS: one call per period, the same for the
+simulator and the hardware."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hopper_control.controller import SAFE_STOP, ControllerConfig, PlaybackController, Source
+from hopper_control.optimal_hop import OptimalHop, PhaseSolution
+from hopper_control.trajectory_file import TrajectoryFile
+from hopper_description.actuator import ActuatorLimits
+from hopper_description.model import Domain
+from hopper_description.parameters import default_params
+
+P = default_params("double")
+STANCE = 0.06  # [s] actuated stance of the synthetic profile
+STEP = 2.5e-4
+
+
+def trajectory(clearance=0.3, amplitude=100.0, hold=-50.0) -> TrajectoryFile:
+    def ph(domain, actuated, duration):
+        return PhaseSolution(domain, actuated, duration, np.zeros((2, 6)), np.zeros(2))
+
+    phases = [
+        ph(Domain.FLIGHT_LOCKED, False, 0.2),
+        ph(Domain.STANCE_FREE, True, STANCE),
+        ph(Domain.STANCE_LOCKED, False, 0.001),
+        ph(Domain.FLIGHT_LOCKED, False, 0.2),
+    ]
+    hop = OptimalHop("double", "double_paper", clearance, P.hash, phases, 1.0)
+    tau = np.arange(0.0, 0.261 + STEP / 2, STEP)
+    u = np.where(tau < STANCE, amplitude * np.sin(np.pi * tau / STANCE), hold)
+    y_ref = np.where(tau < STANCE, 0.02 * np.sin(np.pi * tau / STANCE), 0.0)
+    yd_ref = np.gradient(y_ref, STEP)
+    return TrajectoryFile(
+        "double", "double_paper", P.hash, clearance, 1.0, amplitude, {}, STEP, tau, u, y_ref,
+        yd_ref, 0.13, hold, np.zeros(6), hop,
+    )  # fmt: skip
+
+
+def ctl(**cfg) -> PlaybackController:
+    return PlaybackController(
+        trajectory(), ActuatorLimits(P, thermal=False), ControllerConfig(**cfg)
+    )
+
+
+def test_playback_is_the_profile_half_a_period_and_the_delay_ahead():
+    c = ctl(period=1e-3, actuation_delay=2e-3)
+    tr = c.traj
+    for tau in (0.0, 0.01, 0.0305, 0.05):
+        cmd = c.command(tau, 0.0, 0.0)
+        assert cmd.source == Source.PLAYBACK and cmd.enabled
+        assert cmd.force == pytest.approx(np.interp(tau + 2.5e-3, tr.tau, tr.u))
+        assert cmd.feedback == 0.0
+
+
+def test_before_the_first_touchdown_and_after_the_profile_the_mover_is_held():
+    c = ctl()
+    for tau in (math.nan, 10.0):
+        cmd = c.command(tau, 0.0, 0.0)
+        assert cmd.source == Source.HOLD and cmd.force == -50.0
+    # The time reset: the same tau after any number of hops gives the same force.
+    assert c.command(0.02, 0.0, 0.0).force == c.command(0.02, 0.0, 0.0).force
+
+
+def test_pd_on_y_pushes_toward_the_reference():
+    c = ctl(kp=1000.0, kd=60.0, period=0.0)
+    tau = 0.03
+    y_ref = float(np.interp(tau, c.traj.tau, c.traj.y_ref))
+    low = c.command(tau, y_ref - 0.001, 0.0)  # mover above its reference: push it down
+    assert low.source == Source.FEEDBACK
+    yd_ref = float(np.interp(tau, c.traj.tau, c.traj.yd_ref))
+    assert low.feedback == pytest.approx(1000.0 * 0.001 + 60.0 * yd_ref)
+    assert low.force == pytest.approx(low.feedforward + low.feedback)
+
+
+def test_lock_pulse_follows_the_actuated_stance():
+    c = ctl(lock_pulse_force=80.0, lock_pulse_duration=0.01, period=0.0)
+    assert c.actuated_end == pytest.approx(STANCE)
+    assert c.command(STANCE + 0.005, 0.0, 0.0).force == -80.0
+    assert c.command(STANCE + 0.005, 0.0, 0.0).source == Source.LOCK_PULSE
+    assert c.command(STANCE + 0.02, 0.0, 0.0).source == Source.PLAYBACK
+
+
+def test_saturation_is_the_parameter_sets_peak_force():
+    limits = ActuatorLimits(P.replace(f_peak=60.0, f_continuous=20.0), thermal=False)
+    c = PlaybackController(trajectory(amplitude=300.0), limits, ControllerConfig(period=0.0))
+    assert c.command(STANCE / 2, 0.0, 0.0).force == 60.0
+    c = ctl(kp=1e5, period=0.0)
+    assert c.command(STANCE / 2, -1.0, 0.0).force == P.f_peak
+
+
+def test_nan_state_gives_zero_force_from_the_safe_source():
+    c = ctl()
+    for y, yd in ((math.nan, 0.0), (0.0, math.inf)):
+        cmd = c.command(0.01, y, yd)
+        assert cmd.force == 0.0 and cmd.source == Source.SAFE
+
+
+def test_safe_stop_once_when_the_state_stream_stops():
+    c = ctl(state_timeout=0.05)
+    assert c.check_timeout(100.0) is None  # nothing came yet: nothing to stop
+    c.command(0.01, 0.0, 0.0, now=1.0)
+    assert c.check_timeout(1.04) is None
+    assert c.check_timeout(1.06) is SAFE_STOP and not SAFE_STOP.enabled
+    assert c.check_timeout(1.07) is None and c.stopped
+    c.command(0.01, 0.0, 0.0, now=2.0)  # states again: armed again
+    assert not c.stopped
+
+
+def test_zero_current_mode_needs_no_trajectory():
+    c = PlaybackController(None, ActuatorLimits(P), ControllerConfig(zero_current=True))
+    cmd = c.command(0.01, 0.0, 0.0)
+    assert cmd.force == 0.0 and cmd.enabled and cmd.source == Source.MANUAL
+    with pytest.raises(ValueError):
+        PlaybackController(None, ActuatorLimits(P), ControllerConfig())
+
+
+def test_a_new_target_plays_from_the_next_apex():
+    c = ctl(period=0.0)
+    c.switch_at_next_apex(trajectory(clearance=0.4, amplitude=200.0))
+    assert c.traj.clearance == 0.3 and c.target_clearance == 0.4
+    assert c.command(STANCE / 2, 0, 0).force == pytest.approx(100.0)
+    c.on_apex()
+    assert c.traj.clearance == 0.4
+    assert c.command(STANCE / 2, 0, 0).force == pytest.approx(200.0)

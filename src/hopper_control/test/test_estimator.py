@@ -1,0 +1,81 @@
+"""The phase estimator against simulator truth, for every sensor set, without ROS."""
+
+import numpy as np
+import pytest
+
+from hopper_control.estimator import EstimatorConfig, PhaseEstimator, SampleEstimator
+from hopper_description.model import Domain, HopperModel
+from hopper_description.parameters import default_params
+from hopper_sim.hybrid import HybridSimulator, apex_state
+from hopper_sim.sensors import SENSOR_SETS, SensorConfig, SensorModel
+
+MODEL = HopperModel(default_params("double"))
+PERIOD = 1e-3
+HOLD = -8.0  # [N] keeps the mover on its stop in flight (as the controller's hold does)
+
+
+def run(sensor_set: str, seconds: float = 2.0, seed: int = 1):
+    """Zero-force hops with the flight hold: truth and estimate per period."""
+    sim = HybridSimulator(MODEL, apex_state(MODEL, 0.3))
+    sensors = SensorModel(MODEL.params, SensorConfig(sensor_set=sensor_set, seed=seed))
+    pos_m, vel_m = SENSOR_SETS[sensor_set]
+    est = PhaseEstimator(
+        MODEL, EstimatorConfig(period=PERIOD, measured_pos=pos_m, measured_vel=vel_m)
+    )
+    x0 = sim.x.copy()
+    est.reset(x0)
+    rows = []
+    for k in range(int(seconds / PERIOD)):
+        sim.advance(HOLD, PERIOD, record=False)
+        pos, vel = sensors.measure(sim.x)
+        out = est.update((k + 1) * PERIOD, pos, vel, HOLD)
+        rows.append((sim.domain, sim.x.copy(), sim.hops, out))
+    return rows
+
+
+@pytest.mark.parametrize("sensor_set", sorted(SENSOR_SETS))
+def test_estimator_tracks_domain_and_state_of_the_simulator(sensor_set):
+    rows = run(sensor_set)
+    phase = np.mean([d.stance == o.domain.stance for d, _x, _h, o in rows])
+    assert phase > 0.98, phase  # flight or stance: what the playback's time reset needs
+    agree = np.mean([int(d) == int(o.domain) for d, _x, _h, o in rows])
+    # Without velocities the mover held at its stop (D1) and a mover a micrometre below it
+    # (D2) look alike in flight: only the contact phase is asked of the positions-only set.
+    assert agree > (0.5 if sensor_set == "positions" else 0.97), agree
+    err = np.array([np.abs(o.x[:3] - x[:3]).max() for _d, x, _h, o in rows])
+    assert np.median(err) < 2e-3, np.median(err)
+    # Touchdowns: the estimator's hop count follows the true one within two periods.
+    true_td = [i for i in range(1, len(rows)) if rows[i][2] > rows[i - 1][2]]
+    est_td = [i for i, r in enumerate(rows) for e in r[3].events if e[0] == "touchdown"]
+    assert len(true_td) >= 2 and len(est_td) == len(true_td), (true_td, est_td)
+    assert all(0 <= e - t <= 2 for t, e in zip(true_td, est_td, strict=True))
+    # One apex event per flight after the first touchdown.
+    apexes = [i for i, r in enumerate(rows) for e in r[3].events if e[0] == "apex"]
+    assert len(true_td) - 1 <= len(apexes) <= len(true_td) + 1, (apexes, true_td)
+
+
+def test_time_since_touchdown_resets_at_each_detected_touchdown():
+    rows = run("full", seconds=1.5)
+    tds = [i for i, r in enumerate(rows) for e in r[3].events if e[0] == "touchdown"]
+    assert tds
+    for i in tds:
+        assert rows[i][3].time_since_touchdown == pytest.approx(0.0, abs=2 * PERIOD)
+    assert np.isnan(rows[0][3].time_since_touchdown)
+
+
+def test_sample_estimator_answers_resends_bridges_gaps_and_restarts():
+    se = SampleEstimator(MODEL, EstimatorConfig(period=PERIOD))
+    sim = HybridSimulator(MODEL, apex_state(MODEL, 0.3))
+    nan3 = np.full(3, np.nan)
+    out, rep = se.update(0.0, sim.x[:3], nan3, HOLD)  # positions only: velocities unmeasured
+    assert not rep and se.est.cfg.measured_vel == (False, False, False)
+    again, rep = se.update(0.0 + 1e-5, sim.x[:3], nan3, HOLD)
+    assert rep and again is out and se.counts["resent"] == 1
+    for _ in range(5):  # five periods, one sample: four lost in transport
+        sim.advance(HOLD, PERIOD, record=False)
+    out, rep = se.update(5 * PERIOD, sim.x[:3], nan3, HOLD)
+    assert not rep and se.counts["predicted"] == 4
+    assert np.abs(out.x[:3] - sim.x[:3]).max() < 1e-3
+    se.update(1 * PERIOD, sim.x[:3], nan3, float("nan"))  # time went back: a new filter
+    assert se.counts["restarts"] == 1
+    assert se.est.domain == Domain.FLIGHT_LOCKED

@@ -1,0 +1,90 @@
+"""The simulator core behind the simulator node, without ROS."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hopper_description.parameters import ParameterError, default_params
+from hopper_sim.sim_core import SimConfig, SimulatorCore
+
+P = default_params("double")
+
+
+def core(**kw) -> SimulatorCore:
+    return SimulatorCore(P, SimConfig(**kw))
+
+
+def test_lockstep_steps_only_on_an_answer_to_the_current_sample():
+    c = core()
+    assert c.answers_current_sample(0.0)
+    c.command(-5.0)
+    c.step()
+    assert c.t == pytest.approx(1e-3)
+    assert not c.answers_current_sample(0.0)  # an old answer
+    assert not c.answers_current_sample(3e-3)  # an answer to a sample not yet sent
+    assert c.counters["stale"] == 2
+    assert c.answers_current_sample(1e-3 + 1e-5)
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_nonfinite_commands_become_zero_force(bad):
+    c = core()
+    assert c.command(bad) == 0.0 and c.force == 0.0
+    assert c.counters["cmd_rejected_nonfinite"] == 1
+
+
+def test_excess_force_is_clamped_to_the_parameter_sets_peak():
+    c = core()
+    assert c.command(1e6) == P.f_peak
+    assert c.command(-1e6) == -P.f_peak
+    assert c.counters["cmd_clamped_peak"] == 2
+    assert c.command(20.0, enabled=False) == 0.0 and c.counters["disabled"] == 1
+
+
+def test_watchdog_zeroes_a_held_force():
+    c = core(watchdog_timeout=0.02)
+    c.command(-30.0)
+    c.watchdog(0.01)
+    assert c.force == -30.0
+    c.watchdog(0.03)
+    assert c.force == 0.0 and c.counters["watchdog_zeroed"] == 1
+
+
+def test_requested_perturbation_acts_at_the_next_apex_only():
+    c = core(clearance=0.3)
+    with pytest.raises(ValueError, match="finite"):
+        c.request_perturbation([math.nan, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError, match=r"0\.1 m"):
+        c.request_perturbation([0.2, 0, 0], [0, 0, 0])
+    c.request_perturbation([0.01, 0, 0], [0, 0, 0])
+    ref = core(clearance=0.3)  # the same run without the kick
+    apexes = 0
+    for _ in range(3000):  # a zero-force hop: fall, stance, rise to the apex
+        for sim in (c, ref):
+            sim.command(-5.0)  # hold the mover on its stop
+        apexes += c.step()
+        ref.step()
+        if apexes:
+            break
+        assert c.sim.x[0] == ref.sim.x[0]  # nothing before the apex
+    assert apexes == 1 and c._pending_kick is None
+    assert c.sim.x[0] - ref.sim.x[0] == pytest.approx(0.01, abs=1e-12)
+
+
+def test_truth_is_consistent_with_the_model():
+    c = core(clearance=0.25)
+    tr = c.truth()
+    assert tr.foot_height == pytest.approx(0.25)
+    assert tr.domain == 1 and math.isnan(tr.time_since_touchdown)
+    assert tr.energy == pytest.approx(c.model.energy(tr.x[:3], tr.x[3:]).total)
+    pos, _vel = c.measure()
+    assert np.abs(pos - tr.x[:3]).max() < 1e-3
+
+
+def test_reset_rejects_an_apex_outside_its_range():
+    c = core()
+    with pytest.raises(ParameterError, match="outside"):
+        c.load(P, 2.0)
+    c.load(P, 0.1)
+    assert c.truth().foot_height == pytest.approx(0.1) and c.k == 0
