@@ -28,6 +28,7 @@ import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
 
+from hopper_description.model import JOINT_NAMES
 from hopper_msgs.msg import ActuatorCommand, HopState
 from hopper_ros.node_util import make_executor, qos_best_effort, stamp_to_float
 
@@ -72,7 +73,7 @@ def raw_round_trip(env, seconds):
         now = time.perf_counter()
         if now >= next_t:
             m = JointState(
-                name=["body_height", "mover_deflection", "spring_deflection"],
+                name=list(JOINT_NAMES),
                 position=[0.1, 0.0, 0.0],
                 velocity=[0.0] * 3,
                 effort=[0.0] * 3,
@@ -194,7 +195,6 @@ def main():
         "missed_periods_stance_fraction": missed_st / max(n_st, 1),
         "lockstep_separate_x_realtime": sep[0] / sep[1],
         "lockstep_composed_x_realtime": comp[0] / comp[1],
-        "goals": {"loop_over_raw": 1.5, "missed_stance": 0.01, "lockstep_separate_x": 2.0},
     }
     print(f"{'measure':<44}{'value':>10}")
     print(

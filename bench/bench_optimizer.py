@@ -47,7 +47,7 @@ def main():
     base = statistics.median(single_guess)
     print(
         f"whole table (10 problems, {2 * len(CLEARANCES)} - 20 solves with multi-start): "
-        f"{tt:.2f} s median of {a.repeats}; goal < 30 s"
+        f"{tt:.2f} s median of {a.repeats}"
     )
     print(
         f"baseline: one double 0.3 m solve from the deterministic guess {base:.3f} s; "
@@ -61,7 +61,6 @@ def main():
                 "single_solve_s_median": round(base, 4),
                 "table_over_single": round(tt / base, 2),
                 "per_solve_s_median": {k: round(v, 4) for k, v in med.items()},
-                "goal_table_s": 30,
             }
         )
     )

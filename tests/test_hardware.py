@@ -444,7 +444,7 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
     env = dict(ros_env)
     sim = run_bringup(env, tmp_path, "sim", "--sensor-set", "positions")
     hw = run_bringup(env, tmp_path, "hw", *hardware_backend(), "--emulator-args=--lockstep")
-    assert hw["backend"] == "hardware" and set(hw["exit_codes"]) == {"sim", "emulator"}
+    assert hw["backend"] == "hardware" and set(hw["exit_codes"]) == {"robot", "board"}
     est_sim, est_hw = apexes(sim, "apex_clearance_est_m"), apexes(hw, "apex_clearance_est_m")
     true_hw = apexes(hw, "apex_clearance_true_m")
     hops = [h for h in range(2, 11) if h in est_sim and h in est_hw]

@@ -20,14 +20,13 @@ import numpy as np
 import yaml
 from rosbags.rosbag2 import Reader
 
+from hopper_description.model import JOINT_NAMES
 from hopper_description.parameters import load_params
 from hopper_planning.identification import FITTED, Drop, fit_drops
 from hopper_ros.ros_conversions import params_from_msg
 
 from .analyze_bag import BagError, stamp
 from .record import hopper_typestore
-
-JOINTS = ["body_height", "mover_deflection", "spring_deflection"]
 
 
 def read_drop(path: Path):
@@ -38,7 +37,7 @@ def read_drop(path: Path):
             for c, _t, raw in rd.messages():
                 if c.topic == "/joint_states":
                     m = ts.deserialize_cdr(raw, c.msgtype)
-                    idx = [list(m.name).index(j) for j in JOINTS]
+                    idx = [list(m.name).index(j) for j in JOINT_NAMES]
                     t.append(stamp(m.header))
                     pos.append([m.position[i] for i in idx])
                 elif c.topic == "/robot_parameters":

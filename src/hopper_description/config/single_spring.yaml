@@ -37,7 +37,7 @@ delta_max: 0.10  # m, compression to solid length of the lower spring
 # Motor: Nippon Pulse linear shaft motor, 450 N peak and 75 N continuous (paper Sec. IV-A).
 # The electrical constants are those of a low-resistance winding: the S250Q catalogue winding
 # (59 N/A rms, 15 Ohm line-to-line) makes the paper's 51-58 % electrical efficiency unreachable,
-# so a winding with Kf = Ke = 20 and R = 2.2 Ohm is assumed (see the design document).
+# so a winding with Kf = Ke = 20 and R = 2.2 Ohm is assumed.
 f_peak: 450.0            # N
 f_continuous: 75.0       # N
 motor_k_force: 20.0      # N/A

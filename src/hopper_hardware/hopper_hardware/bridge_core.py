@@ -171,7 +171,7 @@ class BridgeCore:
             return self._frame(0, now, safe=safe)
         if not self.link_ok:
             return self._frame(0, now, safe=True)
-        return self._frame(self.cal.current_ma(f), now, safe=safe)
+        return self._frame(self.cal.current_ma_of(f), now, safe=safe)
 
     def tick(self, now: float) -> bytes | None:
         """Called often (every few ms): link and command watchdogs; a frame to send or None."""
@@ -197,7 +197,7 @@ class BridgeCore:
         return self.active and self.link_ok
 
     def _frame(self, current_ma: int, now: float, safe: bool = False) -> bytes:
-        self.limits.hold(self.cal.force(current_ma), now)  # the winding heats with what is sent
+        self.limits.hold(self.cal.force_of(current_ma), now)  # the winding heats with what is sent
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
         flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)

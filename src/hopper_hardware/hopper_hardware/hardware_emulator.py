@@ -47,6 +47,7 @@ from hopper_hardware.wire import (
     seq_newer,
 )
 from hopper_sim.hybrid import HybridSimulator, apex_state
+from hopper_sim.sensors import SensorConfig, SensorModel
 
 
 @dataclass
@@ -79,8 +80,8 @@ class Board:
         self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
         self.period = period
         self.watchdog = watchdog
-        self.rng = np.random.default_rng(seed)
-        self.pos_noise = np.array([2e-5, 2e-6, 2e-5])  # [m] std, as the simulator's sensors
+        # The encoders: the simulator's sensor model (noise); the counts quantize.
+        self.sensors = SensorModel(params, SensorConfig("positions", quantize=False, seed=seed))
         self.current_ma = 0
         self.enabled = False
         self._cmd_seq: int | None = None
@@ -150,8 +151,7 @@ class Board:
         return events
 
     def sensor_frame(self, stamp_us: int, dropout: int | None = None) -> bytes:
-        x = self.sim.x
-        pos = x[:3] + self.rng.normal(0.0, self.pos_noise)
+        pos, _ = self.sensors.measure(self.sim.x)
         b, m, s = self.cal.counts(*pos)
         flags = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
         if dropout is not None:

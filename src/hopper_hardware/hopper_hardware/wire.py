@@ -205,15 +205,6 @@ class Calibration:
         """Peak current [mA]: the largest setpoint the wire carries."""
         return math.floor(1e3 * self.f_peak / self.k_force)
 
-    def current_ma(self, force: float) -> int:
-        """The setpoint [mA] of a force [N] within the limits, on the wire's integer grid."""
-        ma = round(1e3 * force / self.k_force)
-        return max(-self.limit_ma, min(self.limit_ma, ma))
-
-    def force(self, current_ma: int) -> float:
-        """The force [N] of a setpoint [mA]."""
-        return 1e-3 * current_ma * self.k_force
-
     def positions(self, s: SensorPacket) -> tuple[float, float, float]:
         """(z_b, y, delta) [m]; NaN for a channel the board marks invalid."""
         nan = float("nan")
