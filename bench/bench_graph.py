@@ -28,8 +28,10 @@ import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
 
-from hopper_description.model import JOINT_NAMES
+from hopper_description.model import JOINT_NAMES, HopperModel
+from hopper_description.parameters import default_params
 from hopper_msgs.msg import ActuatorCommand, HopState
+from hopper_planning.optimize import ensure_trajectory
 from hopper_ros.node_util import make_executor, qos_best_effort, stamp_to_float
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -178,6 +180,8 @@ def main():
     )
     os.environ.update(env)
     traj_dir = ROOT / "out/trajectories"
+    model = HopperModel(default_params("double"))
+    ensure_trajectory(traj_dir, model, 0.3)  # before the graph starts, as the bringup does
     rclpy.init()
     rtt, n_sent = raw_round_trip(env, a.seconds)
     lat, n, missed, n_st, missed_st = closed_loop(env, a.seconds, traj_dir)
