@@ -17,6 +17,7 @@ CORE = [
     "hopper_description.model",
     "hopper_description.actuator",
     "hopper_description.metrics",
+    "hopper_description.realtime",
     "hopper_description.cli",
     "hopper_sim.hybrid",
     "hopper_sim.reference",
@@ -31,6 +32,7 @@ CORE = [
     "hopper_control.monitor",
     "hopper_control.optimal_hop",
     "hopper_control.trajectory_file",
+    "hopper_control.loop",
     "hopper_bringup.evaluation",
 ]
 # Offline tools: ROS-free too, and the only place CasADi may be imported.
@@ -124,9 +126,9 @@ def test_a_failing_boundary_is_seen():
 
 def test_core_enumerations_agree_with_the_messages():
     from hopper_control.controller import Source
-    from hopper_control.ros_conversions import EVENT_CODES
     from hopper_description.model import EVENT_IMPACT, EVENT_RELEASE, Domain
     from hopper_msgs.msg import ActuatorCommand, HopEvent, HopState
+    from hopper_ros.ros_conversions import EVENT_CODES
 
     for s in Source:
         assert getattr(ActuatorCommand, f"SOURCE_{s.name}") == s.value

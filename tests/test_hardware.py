@@ -481,8 +481,8 @@ def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
         "--pd",
         "--kp",
         "3000",
-        "--actuation-delay",
-        "0.002",
+        "--actuation-periods",
+        "1",
         f"--emulator-args=--corrupt 0.01 --duplicate 0.01 --loss 0.005 --summary {emu}",
     )
     true = apexes(hw, "apex_clearance_true_m")

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
-from hopper_control.ros_conversions import EVENT_KINDS
+from hopper_ros.ros_conversions import EVENT_KINDS
 
 from .evaluation import RunEvaluation
 from .record import hopper_typestore
@@ -38,7 +38,14 @@ def stamp(h) -> float:
 
 def read_bag(path: Path) -> dict:
     ts = hopper_typestore()
-    wanted = {"/hop_events", "/hop_state", "/joint_states", "/robot_parameters", "/ground_truth"}
+    wanted = {
+        "/hop_events",
+        "/hop_state",
+        "/joint_states",
+        "/robot_parameters",
+        "/ground_truth",
+        "/ground_truth/events",
+    }
     data = {k: [] for k in wanted}
     try:
         with Reader(path) as rd:
@@ -60,7 +67,11 @@ def read_bag(path: Path) -> dict:
 def per_hop(data: dict) -> list[dict]:
     """The run's evaluation from the bag: one row per hop with a touchdown before its apex."""
     par = data["/robot_parameters"][-1] if data["/robot_parameters"] else None
-    ev = RunEvaluation(target=float("nan"), keep_samples=True)
+    true_events = data["/ground_truth/events"]
+    ev = RunEvaluation(float("nan"), keep_samples=True, events_from_samples=not true_events)
+    for m in true_events:
+        kind = EVENT_KINDS.get(m.event, "unknown")
+        ev.true_event(stamp(m.header), kind, m.hop_index, m.state.foot_height)
     for m in sorted(data["/ground_truth"], key=lambda m: stamp(m.header)):
         ev.truth(stamp(m.header), m.domain, m.hop_index, m.foot_height)
     for m in data["/hop_state"]:

@@ -88,10 +88,17 @@ def parse_args(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--control-period", type=float, default=1e-3, help="[s], all nodes")
     ap.add_argument(
-        "--actuation-delay",
-        type=float,
-        help="controller lead [s] for the sample-to-actuation delay "
-        "(default: 0 in lockstep, two control periods in real time, as measured here)",
+        "--loop",
+        choices=("chained", "topics"),
+        help="chained: the robot interface's process runs estimator and controller each period "
+        "(no DDS hop in the loop; default in real time); topics: every node its own process, "
+        "the loop over topics (default in lockstep)",
+    )
+    ap.add_argument(
+        "--actuation-periods",
+        type=int,
+        help="the answer to sample k acts from period k + N, a constant the controller leads "
+        "by (default: 0 in lockstep and for the chained simulator, 2 otherwise)",
     )
     ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
     ap.add_argument(
@@ -103,9 +110,17 @@ def parse_args(argv=None):
     )
     ap.add_argument("--composed", action="store_true", help="all nodes in one process")
     ap.add_argument(
-        "--no-evaluate",
-        action="store_true",
-        help="skip the comparison of the estimator with ground truth (faster)",
+        "--evaluate",
+        action=argparse.BooleanOptionalAction,
+        help="compare the estimator's domain with ground truth sample by sample (two 1 kHz "
+        "streams into this process; default in lockstep only: true apexes and touchdowns come "
+        "from ground_truth/events either way)",
+    )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        help="SCHED_FIFO priority of the robot's loop thread and the board emulator (0: none; "
+        "default 50 in real time; refused without the permission, said on diagnostics)",
     )
     ap.add_argument("--trajectory-dir", type=Path, default=Path("out/trajectories"))
     ap.add_argument("--json", type=Path, help="write the summary as JSON")
@@ -123,11 +138,20 @@ def options(a) -> GraphOptions:
     hardware = a.backend == "hardware"
     if hardware:
         a.mode = "realtime"  # a robot has no lockstep
-        a.no_evaluate = True  # and no ground truth topic
-    if a.actuation_delay is None:
-        emulated_lockstep = "--lockstep" in a.emulator_args.split()
-        realtime = (hardware and not emulated_lockstep) or (not hardware and a.mode == "realtime")
-        a.actuation_delay = 2 * a.control_period if realtime else 0.0
+        a.evaluate = False  # and no ground truth topic
+    emulated_lockstep = "--lockstep" in a.emulator_args.split()
+    realtime = (hardware and not emulated_lockstep) or (not hardware and a.mode == "realtime")
+    if a.loop is None:
+        a.loop = "chained" if realtime else "topics"
+    if a.evaluate is None:
+        a.evaluate = not realtime
+    if a.rt_priority is None:
+        a.rt_priority = 50 if realtime else 0
+    if a.actuation_periods is None:
+        # In lockstep every answer acts at once; the chained simulator answers each sample
+        # before it steps; a board, or a loop over DDS, gets two periods.
+        chained_sim = not hardware and a.loop == "chained"
+        a.actuation_periods = 2 if realtime and not chained_sim else 0
     truth_log = None
     if hardware and not a.board_host:
         truth_log = Path(a.json or "out/bringup.json").with_suffix(".emulator.jsonl")
@@ -151,12 +175,14 @@ def options(a) -> GraphOptions:
         sensor_set=a.sensor_set,
         seed=a.seed,
         control_period=a.control_period,
-        actuation_delay=a.actuation_delay,
+        actuation_periods=a.actuation_periods,
+        loop=a.loop,
         perturb_every=a.perturb_every,
         trajectory_dir=a.trajectory_dir,
         record=a.record,
         storage=a.storage,
-        truth_listeners=int(not a.no_evaluate),
+        truth_listeners=int(a.evaluate),
+        rt_priority=a.rt_priority,
         composed=a.composed,
     )
 
@@ -173,7 +199,7 @@ def main(argv=None) -> int:
     # lockstep the first apex can come within a second of the start.
     rclpy.init()
     node = rclpy.create_node("hopper_bringup")
-    w = Watcher(node, RunEvaluation(a.clearance, switches), evaluate=not a.no_evaluate)
+    w = Watcher(node, RunEvaluation(a.clearance, switches), evaluate=a.evaluate)
     sup = Supervisor(specs, dict(os.environ, PYTHONUNBUFFERED="1"), node, print)
     ok, wall, t0 = True, 0.0, time.monotonic()
     try:
@@ -211,6 +237,8 @@ def main(argv=None) -> int:
         "mode": a.mode,
         "backend": a.backend,
         "composed": a.composed,
+        "loop": a.loop,
+        "actuation_periods": a.actuation_periods,
         "hops_requested": a.hops,
         "wall_s": wall,
         "exit_codes": codes,

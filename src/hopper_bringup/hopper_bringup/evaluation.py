@@ -7,8 +7,9 @@ Inputs, all stamped with the sample time [s]:
 * events of the phase estimator (touchdown, lift-off, apex, ...) with the estimated state;
 * the estimator's domain per sample, and optionally its motor force and y' (per-hop peak force
   and work, kept only when ``keep_samples``);
-* the true domain per sample (the simulator's ground_truth) or the true apexes (the board
-  emulator's log);
+* the true events (the simulator's ground_truth/events, the board emulator's log: touchdown and
+  apex with the exact state) and, for the estimator's domain agreement, the true domain per
+  sample (ground_truth); a bag without true events gets them from the true samples;
 * the Poincare monitor's per-hop figures.
 """
 
@@ -37,10 +38,17 @@ class ApexEvent:
 
 
 class RunEvaluation:
-    def __init__(self, target: float, switches: dict[int, float] | None = None, keep_samples=False):
+    def __init__(
+        self,
+        target: float,
+        switches: dict[int, float] | None = None,
+        keep_samples: bool = False,
+        events_from_samples: bool = False,
+    ):
         self.target = target
         self.switches = dict(switches or {})  # hop -> target clearance from the next hop on
         self.keep_samples = keep_samples
+        self.events_from_samples = events_from_samples  # no true events: derive them
         self.apexes: list[ApexEvent] = []
         self.touchdowns: list[float] = []
         self.liftoffs: list[float] = []
@@ -61,12 +69,21 @@ class RunEvaluation:
         self._truth[self._key(t)] = domain
         if len(self._truth) > TRUTH_WINDOW:
             self._truth.popitem(last=False)
+        if not self.events_from_samples:
+            return
         stance = Domain(domain).stance
         if stance and self._prev_true_stance is False:
             self.true_touchdowns.append(t)
         self._prev_true_stance = stance
         if not stance:
             self.true_apex[hop] = max(self.true_apex.get(hop, -1.0), foot_height)
+
+    def true_event(self, t: float, kind: str, hop: int, clearance: float):
+        """A true touchdown or apex (exact time [s], foot clearance [m] at the apex)."""
+        if kind == "touchdown":
+            self.true_touchdowns.append(t)
+        elif kind == "apex":
+            self.true_apex[hop] = clearance
 
     def estimate(self, t: float, domain: int, u: float = NAN, yd: float = NAN):
         true = self._truth.get(self._key(t))

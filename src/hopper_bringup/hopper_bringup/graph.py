@@ -15,6 +15,8 @@ from pathlib import Path
 
 # The nodes that can share a process (composed mode), in start order.
 COMPOSABLE = ("robot", "estimator", "controller", "monitor")
+# The control-loop host: the robot interface calls the estimator and controller cores.
+CHAINED = ("robot", "estimator", "controller")
 ROBOT = {  # backend -> the robot interface's (package, executable, node name)
     "sim": ("hopper_sim", "sim_node", "hopper_sim"),
     "hardware": ("hopper_hardware", "bridge_node", "hopper_bridge"),
@@ -81,7 +83,11 @@ class GraphOptions:
     sensor_set: str = "full"
     seed: int = 0
     control_period: float = 1e-3
-    actuation_delay: float = 0.0
+    # The answer to sample k acts from period k + this (the robot interface's schedule); the
+    # controller evaluates its profile that far ahead.
+    actuation_periods: int = 0
+    loop: str = "topics"  # topics | chained (the control-loop host in the robot's process)
+    rt_priority: int = 0  # SCHED_FIFO priority of the robot's loop (0: none)
     perturb_every: int = 0
     trajectory_dir: Path = Path("out/trajectories")
     record: Path | None = None  # bag directory
@@ -106,6 +112,8 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             *("--seed", str(o.seed), "--period", str(o.control_period), "--hold-until-enabled"),
             *(["--truth-log", str(o.truth_log)] if o.truth_log else []),
             *(["--params", str(o.params)] if o.params else []),
+            # The emulated board above the robot's host: a late board looks like a late robot.
+            *(["--rt-priority", str(min(99, o.rt_priority + 10))] if o.rt_priority else []),
             *o.emulator_args,
         ]
         specs.append(NodeSpec("board", "hopper_hardware", "hardware_emulator", args=args))
@@ -121,6 +129,8 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "peer_host": o.board_host or "127.0.0.1",
             "peer_port": o.board_port,
             "local_port": o.bridge_port,
+            "actuation_delay_periods": o.actuation_periods,
+            "rt_priority": o.rt_priority,
         }
     else:
         robot = {
@@ -131,6 +141,8 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "seed": o.seed,
             "perturb_every": o.perturb_every,
             "control_period": o.control_period,
+            "actuation_delay_periods": o.actuation_periods,
+            "rt_priority": o.rt_priority,
             # Listeners the lockstep start waits for: joint_states the estimator and the
             # recorder, ground_truth the recorder and the bringup's evaluation.
             "min_subscribers": 1 + int(bool(o.record)),
@@ -143,28 +155,32 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
     ctl = {"trajectory_dir": str(o.trajectory_dir), "clearance": o.clearance, **common}
     if o.controller_mode != "playback":
         ctl["mode"] = o.controller_mode
-    if o.actuation_delay:
-        ctl["actuation_delay"] = o.actuation_delay
+    if o.actuation_periods:
+        ctl["actuation_delay"] = o.actuation_periods * o.control_period
     if o.pd:
         ctl.update(kp=o.kp, kd=o.kd)
     specs.append(NodeSpec("controller", "hopper_control", "controller_node", ctl))
     if o.monitor:
         mon = {"target_clearance": o.clearance, **common}
         specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
-    return compose(specs, o.backend) if o.composed else specs
+    if o.loop == "chained":
+        return compose(specs, o.backend, CHAINED, ["--chain"])
+    return compose(specs, o.backend, COMPOSABLE) if o.composed else specs
 
 
-def compose(specs: list[NodeSpec], backend: str) -> list[NodeSpec]:
-    """The composable nodes as one process (``composed``), the others unchanged."""
-    nodes = [s for s in specs if s.role in COMPOSABLE]
+def compose(specs: list[NodeSpec], backend: str, roles, extra=()) -> list[NodeSpec]:
+    """The nodes of ``roles`` as one process (``composed``), the others unchanged."""
+    nodes = [s for s in specs if s.role in roles]
     config = {s.role: s.parameters for s in nodes}
     robot = next(s for s in nodes if s.role == "robot")
     one = NodeSpec(
         "robot",
         "hopper_bringup",
         "composed",
-        args=["--config", json.dumps(config), "--backend", backend],
+        args=["--config", json.dumps(config), "--backend", backend, *extra],
         node_name=robot.node_name,
         lifecycle=robot.lifecycle,
     )
-    return [s for s in specs if s.role not in COMPOSABLE] + [one]
+    rest = [s for s in specs if s.role not in roles]
+    i = next((k for k, s in enumerate(rest) if s.role == "monitor"), len(rest))
+    return [*rest[:i], one, *rest[i:]]

@@ -29,6 +29,7 @@ from hopper_ros.node_util import init_ros, make_executor, spin_until_shutdown
 SUITE_TOPICS = {
     "joint_states": ("sensor_msgs/msg/JointState", False),
     "ground_truth": ("hopper_msgs/msg/HopState", False),
+    "ground_truth/events": ("hopper_msgs/msg/HopEvent", False),
     "actuator/command": ("hopper_msgs/msg/ActuatorCommand", False),
     "hop_state": ("hopper_msgs/msg/HopState", False),
     "hop_events": ("hopper_msgs/msg/HopEvent", False),

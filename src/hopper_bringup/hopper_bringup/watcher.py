@@ -1,14 +1,15 @@
 """The bringup's own node: feeds the run's evaluation (hopper_bringup.evaluation) from the
-graph. Subscribes hop_events (transient local: the first hops too), poincare, /diagnostics,
-and with ``evaluate`` also ground_truth and hop_state (two 1 kHz streams, best effort)."""
+graph at the rate it needs. Subscribes hop_events and ground_truth/events (transient local:
+the first hops too), poincare, /diagnostics; only with ``evaluate`` (the estimator's domain
+agreement) also the two 1 kHz streams ground_truth and hop_state (best effort)."""
 
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 
-from hopper_control.ros_conversions import EVENT_KINDS
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
 from hopper_ros.node_util import qos_best_effort, qos_events, qos_latched, stamp_to_float
+from hopper_ros.ros_conversions import EVENT_KINDS
 
 from .evaluation import RunEvaluation
 
@@ -20,6 +21,7 @@ class Watcher:
         self.report: dict | None = None
         self.diagnostics: dict[str, dict] = {}  # newest status per name (1 Hz from each node)
         node.create_subscription(HopEvent, "hop_events", self.on_event, qos_events())
+        node.create_subscription(HopEvent, "ground_truth/events", self.on_true_event, qos_events())
         node.create_subscription(PoincareReport, "poincare", self.on_report, qos_latched())
         node.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 50)
         if evaluate:
@@ -45,6 +47,10 @@ class Watcher:
         kind = EVENT_KINDS.get(m.event, "unknown")
         t = stamp_to_float(m.header.stamp)
         self.eval.event(t, kind, m.hop_index, s.foot_height, s.q[0], s.energy)
+
+    def on_true_event(self, m: HopEvent):
+        kind = EVENT_KINDS.get(m.event, "unknown")
+        self.eval.true_event(stamp_to_float(m.header.stamp), kind, m.hop_index, m.state.foot_height)
 
     def on_report(self, m: PoincareReport):
         self.report = {

@@ -38,7 +38,7 @@ def feed(ev: RunEvaluation, hops=4, delay=2, wrong_every=50):
 
 
 def test_estimator_accuracy_and_touchdown_delay():
-    ev = RunEvaluation(0.3)
+    ev = RunEvaluation(0.3, events_from_samples=True)
     k = feed(ev, hops=4, delay=2)
     acc = ev.estimator_accuracy()
     assert acc["samples_compared"] == k
@@ -48,7 +48,7 @@ def test_estimator_accuracy_and_touchdown_delay():
 
 
 def test_per_hop_table_and_target_held():
-    ev = RunEvaluation(0.3, switches={2: 0.35}, keep_samples=True)
+    ev = RunEvaluation(0.3, switches={2: 0.35}, keep_samples=True, events_from_samples=True)
     feed(ev, hops=4)
     rows = ev.hops(default_params("double"))
     assert [r["hop"] for r in rows] == [1, 2, 3, 4]
@@ -62,17 +62,32 @@ def test_per_hop_table_and_target_held():
     held = ev.target_held(after_hop=0, tolerance=0.005)
     assert not held["held"]  # hop 3 reaches 0.33 against 0.35
     assert held["max_abs_error_m"] == pytest.approx(0.02, abs=1e-9)
-    ev2 = RunEvaluation(0.32)
+    ev2 = RunEvaluation(0.32, events_from_samples=True)
     feed(ev2, hops=3)
     ok = ev2.target_held(after_hop=0, tolerance=0.0101)
     assert ok["held"] and ok["hops_checked"] == 3
 
 
 def test_true_apexes_come_from_the_truth_stream():
-    ev = RunEvaluation(0.3)
+    ev = RunEvaluation(0.3, events_from_samples=True)
     feed(ev, hops=3)
     rows = ev.hops()
     assert rows[0]["apex_clearance_true_m"] == pytest.approx(0.31)
     assert rows[1]["apex_clearance_true_m"] == pytest.approx(0.32)
     assert rows[2]["apex_clearance_true_m"] is None  # no flight after the last apex
     assert math.isnan(RunEvaluation(0.3).estimator_accuracy()["domain_agreement"])
+
+
+def test_true_events_give_apexes_and_touchdown_delays_without_samples():
+    ev = RunEvaluation(0.3)
+    ev.true_event(0.40, "touchdown", 1, 0.0)
+    ev.event(0.402, "touchdown", 1)
+    ev.true_event(0.70, "apex", 1, 0.305)
+    ev.event(0.701, "apex", 1, 0.304, 0.82, 10.0)
+    ev.truth(0.5, 3, 1, 0.0)  # a sample: compared, but gives no apex without events
+    ev.estimate(0.5, 3)
+    (row,) = ev.hops()
+    assert row["apex_clearance_true_m"] == 0.305 and row["apex_clearance_est_m"] == 0.304
+    acc = ev.estimator_accuracy()
+    assert acc["touchdown_delay_s_max"] == pytest.approx(0.002)
+    assert acc["domain_agreement"] == 1.0 and acc["samples_compared"] == 1

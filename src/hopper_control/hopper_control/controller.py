@@ -16,8 +16,6 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-import numpy as np
-
 from hopper_description.actuator import ActuatorLimits
 
 from .trajectory_file import TrajectoryFile
@@ -58,8 +56,8 @@ class ControllerConfig:
     # period ahead makes the held value the period's mean force (without it a 1 kHz playback
     # loses about 1 cm of a 0.3 m hop).
     period: float = 1e-3  # [s]
-    # In real time the command for a sample acts some periods later (transport, the board's
-    # next tick): the profile is evaluated that much ahead too. About 2 cm of a 0.3 m hop are
+    # The robot interface applies the answer to a sample this long after it (a fixed number
+    # of periods): the profile is evaluated that much ahead too. About 2 cm of a 0.3 m hop are
     # lost per millisecond of uncompensated delay.
     actuation_delay: float = 0.0  # [s]
     state_timeout: float = 0.05  # [s] no state for this long (wall time): safe stop
@@ -114,23 +112,53 @@ class PlaybackController:
     def target_clearance(self) -> float:
         return (self._pending or self.traj).clearance
 
-    def command(self, tau: float, y: float, yd: float, now: float | None = None) -> Command:
-        """Command for the current period; ``tau`` is the time since the detected touchdown
-        [s] (NaN before the first), ``y``/``yd`` the estimated parallel-spring state [m, m/s],
-        ``now`` the wall time [s] of the state (for the safe-stop timeout)."""
+    def command(
+        self,
+        tau: float,
+        y: float,
+        yd: float,
+        now: float | None = None,
+        time_to_touchdown: float = math.nan,
+    ) -> Command:
+        """Command for the period it will act in; ``tau`` is the time since the detected
+        touchdown [s] (NaN before the first), ``y``/``yd`` the estimated parallel-spring state
+        [m, m/s], ``now`` the wall time [s] of the state (for the safe-stop timeout),
+        ``time_to_touchdown`` the estimator's prediction in flight [s].
+
+        The command acts over [actuation_delay, actuation_delay + period] from the sample; its
+        value is the profile at the middle of that interval (the held value is then the
+        interval's mean). When the predicted touchdown falls in or before that interval, the
+        profile restarts there: the interval's flight part keeps the old profile (the hold),
+        its stance part gets the new hop's, weighted by their lengths, so the touchdown
+        period of a sampled loop, with or without delay, plays the optimum.
+        """
         if now is not None:
             self._last_state, self.stopped = now, False
         if self.cfg.zero_current:
             return Command(0.0, 0.0, 0.0, Source.MANUAL)
-        tr, c = self.traj, self.cfg
-        tau = tau + c.actuation_delay + 0.5 * c.period
         if not (math.isfinite(y) and math.isfinite(yd)):
             return Command(0.0, 0.0, 0.0, Source.SAFE)
+        c = self.cfg
+        start = c.actuation_delay - time_to_touchdown  # since the predicted touchdown
+        if start + c.period > 0.0:  # (False for NaN)
+            if start >= 0.0:
+                return self._at(start + 0.5 * c.period, y, yd)
+            flight = -start  # [s] of the interval before the touchdown
+            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd)
+            new = self._at(0.5 * (c.period - flight), y, yd)
+            w = flight / c.period
+            ff = w * old.feedforward + (1.0 - w) * new.feedforward
+            return Command(self._sat(ff), ff, 0.0, Source.PLAYBACK)
+        return self._at(tau + c.actuation_delay + 0.5 * c.period, y, yd)
+
+    def _at(self, tau: float, y: float, yd: float) -> Command:
+        """The profile's command at ``tau`` [s] since touchdown (hold outside the profile)."""
+        tr, c = self.traj, self.cfg
         if not math.isfinite(tau) or tau > tr.duration:
             # Before the first touchdown or after the profile: hold the mover (or nothing).
             hold = tr.hold_force
             return Command(self._sat(hold), hold, 0.0, Source.HOLD if hold else Source.NONE)
-        ff = float(np.interp(tau, tr.tau, tr.u))
+        ff = _interp(tau, tr.step, tr.u)
         source = Source.PLAYBACK
         end = self.actuated_end
         if c.lock_pulse_force and end <= tau < end + c.lock_pulse_duration:
@@ -138,8 +166,8 @@ class PlaybackController:
             source = Source.LOCK_PULSE
         fb = 0.0
         if (c.kp or c.kd) and source == Source.PLAYBACK:
-            y_ref = float(np.interp(tau, tr.tau, tr.y_ref))
-            yd_ref = float(np.interp(tau, tr.tau, tr.yd_ref))
+            y_ref = _interp(tau, tr.step, tr.y_ref)
+            yd_ref = _interp(tau, tr.step, tr.yd_ref)
             fb = c.kp * (y_ref - y) + c.kd * (yd_ref - yd)
             source = Source.FEEDBACK
         f = self._sat(ff + fb)
@@ -156,3 +184,16 @@ class PlaybackController:
 
     def _sat(self, f: float) -> float:
         return self.limits.limited(f)
+
+
+def _interp(tau: float, step: float, values) -> float:
+    """Linear interpolation on the profile's uniform grid (``np.interp`` without its call
+    overhead: one period of the control loop calls it up to three times)."""
+    f = tau / step
+    i = int(f)
+    if i < 0:
+        return float(values[0])
+    if i >= len(values) - 1:
+        return float(values[-1])
+    w = f - i
+    return float(values[i] * (1.0 - w) + values[i + 1] * w)

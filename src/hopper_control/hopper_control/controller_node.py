@@ -2,15 +2,16 @@
 touchdown, the same node for the simulator and the hardware bridge.
 
 Subscribes: hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_msgs/HopEvent,
-  reliable: the apex switches a pending target), robot_parameters (transient local).
+  reliable: the apex switches a pending target), robot_parameters (transient local). In a
+  control chain (the loop host) hop_state and hop_events are not subscribed: the robot
+  interface's loop calls the core each period and this node publishes what it answered.
 Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped with the
   hop_state it answers), /diagnostics.
 Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; the node
   never optimizes), clearance [m] (settable at run time: switches at the next apex if its
-  file exists), kp [N/m], kd
-  [N s/m] (PD on y, settable), lock_pulse_force [N], lock_pulse_duration [s],
-  hop_state_timeout [s] (no hop_state for longer: motor disabled), control_period [s],
-  mode (playback | zero: zero current, for drop tests).
+  file exists), kp [N/m], kd [N s/m] (PD on y, settable), lock_pulse_force [N],
+  lock_pulse_duration [s], hop_state_timeout [s] (no hop_state for longer: motor disabled),
+  control_period [s], mode (playback | zero: zero current, for drop tests).
 Services:   load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
 """
 
@@ -45,7 +46,7 @@ from .trajectory_file import load_trajectory, trajectory_path
 
 
 class ControllerNode(Node):
-    def __init__(self, **overrides):
+    def __init__(self, chained: bool = False, **overrides):
         super().__init__(
             "hopper_controller",
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
@@ -87,8 +88,9 @@ class ControllerNode(Node):
         self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
-        self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
-        self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
+        if not chained:  # chained: the robot interface's loop calls the core directly
+            self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
+            self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
         self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -154,8 +156,14 @@ class ControllerNode(Node):
     def on_state(self, msg: HopState):
         if self.ctl is None:
             return
-        c = self.ctl.command(msg.time_since_touchdown, msg.q[1], msg.qd[1], time.monotonic())
-        self.pub.publish(command_msg(c, msg.header.stamp, self.seq))
+        c = self.ctl.command(
+            msg.time_since_touchdown, msg.q[1], msg.qd[1], time.monotonic(), msg.time_to_touchdown
+        )
+        self.publish_command(c, msg.header.stamp)
+
+    def publish_command(self, c, stamp):
+        """actuator/command of a command, stamped with the sample it answers."""
+        self.pub.publish(command_msg(c, stamp, self.seq))
         self.seq += 1
         self.counts["commands"] += 1
 

@@ -41,6 +41,7 @@ class EstimatorConfig:
     stay_prob: float = 0.98  # prior probability of staying in a domain per period
     min_dwell: int = 1  # periods a new domain must win before it is accepted (hysteresis)
     min_flight: float = 0.03  # [s] a stance sooner than this after a lift-off is the same hop
+    predict_periods: int = 8  # how far ahead a touchdown is predicted [periods]
 
 
 @dataclass
@@ -51,6 +52,7 @@ class EstimatorOutput:
     x: np.ndarray  # (6,) q, q'
     hop_index: int
     time_since_touchdown: float
+    time_to_touchdown: float  # [s] predicted in flight (NaN: in stance, or not within reach)
     foot_height: float
     ground_force: float
     hardstop_force: float
@@ -129,20 +131,86 @@ class PhaseEstimator:
         self._gap_offsets = np.array([c.offset for c in cs])
         self._gap_open = np.array([[c.name not in contacts_of(d) for c in cs] for d in ds])
         self._gap_tol = np.array([2e-3, 2e-4, 2e-4])  # [m]
+        self._fuse(H)
+        ground = model.contacts[GROUND]
+        self._foot_row, self._foot_offset = ground.row, ground.offset
+        # Touchdown prediction in flight: the foot's gap after j = 1..J periods of the flight's
+        # exact flow with the force held, as rows on (x, u, du/dt, 1).
+        J = cfg.predict_periods
+        self._gap_ahead = {}
+        for d in DOMAINS:
+            if d.stance:
+                continue
+            Ab, _ = model.augmented_flow(d)
+            E = scipy.linalg.expm(Ab * h)
+            rows, Ej = [], np.eye(9)
+            for _ in range(J):
+                Ej = E @ Ej
+                rows.append(ground.gap_row() @ Ej)
+            self._gap_ahead[d] = np.array(rows)
+        self._X9 = np.zeros(9)
+        self._X9[8] = 1.0
         self.reset()
+
+    def _fuse(self, H: np.ndarray):
+        """Every linear step of a period for all domains as one matrix on
+        ``v = (x, u, z, 1)``: per domain the updated state (6 rows), the whitened innovation
+        (nz rows: its squared norm is the Mahalanobis term of the likelihood), the contact
+        forces (2 rows) and the three gaps of the updated state (3 rows)."""
+        nd, nz = len(DOMAINS), H.shape[0]
+        nv = 6 + 1 + nz + 1
+        self._rows = 6 + nz + 2 + 3
+        W = np.zeros((nd, self._rows, nv))
+        for i in range(nd):
+            F, gu, g0, K = self._Fs[i], self._gus[i], self._g0s[i], self._Ks[i]
+            T, t0 = self._Ts[i], self._t0s[i]
+            pred = np.zeros((6, nv))  # x_pred = F x + g_u u + g_0
+            pred[:, :6], pred[:, 6], pred[:, -1] = F, gu, g0
+            innov = -H @ pred  # nu = z - H x_pred
+            innov[:, 7 : 7 + nz] += np.eye(nz)
+            upd = T @ (pred + K @ innov)  # x_upd = T (x_pred + K nu) + t0
+            upd[:, -1] += t0
+            L = np.linalg.cholesky(self._Sis[i])  # nu^T S^-1 nu = |L^T nu|^2
+            Lb = self._Lpad[i]  # lambda = Lb[:, :6] x_upd + Lb[:, 6] u + Lb[:, 8]
+            lam = Lb[:, :6] @ upd
+            lam[:, 6] += Lb[:, 6]
+            lam[:, -1] += Lb[:, 8]
+            gaps = self._gap_rows.T @ upd[:3]
+            gaps[:, -1] += self._gap_offsets
+            # Penalty rows, > 0 where violated: tensile force beyond TENSILE_N in units of it,
+            # penetration beyond the tolerance in units of half of it.
+            lam_pen = -lam / TENSILE_N
+            lam_pen[:, -1] -= 1.0
+            tol = self._gap_tol[:, None]
+            gap_pen = -gaps / (0.5 * tol)
+            gap_pen[:, -1] -= 2.0
+            W[i] = np.vstack([upd, L.T @ innov, lam_pen, gap_pen])
+        self._W = W.reshape(nd * self._rows, nv)
+        # Which penalty rows count: the domain's contact forces, the gaps it leaves open.
+        self._pen_mask = np.hstack([self._Lmask, self._gap_open]).astype(float)
+        self._v = np.zeros(nv)
+        self._v[-1] = 1.0
+        self._nz = nz
+        self._log_stay = math.log(self.cfg.stay_prob)
+        self._log_move = math.log((1 - self.cfg.stay_prob) / (nd - 1))
 
     def reset(self, x0=None, domain: Domain = Domain.FLIGHT_LOCKED):
         self.x = None if x0 is None else np.asarray(x0, float).copy()
         self.domain = Domain(domain)
         self._candidate, self._candidate_count = self.domain, 0
         self._candidate_t = 0.0
-        self.prob = {d: (1.0 if d == self.domain else 0.0) for d in DOMAINS}
+        self._weights = np.array([1.0 if d == self.domain else 0.0 for d in DOMAINS])
         self.hop_index = 0
         self.t_touchdown: float | None = None
         self._p_prev: float | None = None
         self._apex_armed = True  # one apex per flight: re-armed at lift-off
         self._t_liftoff: float | None = None
         self._flight_prev: tuple[float, float, float] | None = None  # t, foot height, velocity
+
+    @property
+    def prob(self) -> dict[Domain, float]:
+        """Posterior weight of each domain at the last update."""
+        return dict(zip(DOMAINS, self._weights.tolist(), strict=True))
 
     # -- main ---------------------------------------------------------------------------------
     def predict(self, u: float):
@@ -163,23 +231,20 @@ class PhaseEstimator:
             self.x = x
         if not np.all(np.isfinite(z)) or not math.isfinite(u):
             return self._output(t, 0.0, [])  # a bad sample: keep the estimate, no update
-        p_stay = self.cfg.stay_prob
-        nd = len(DOMAINS)
-        xp = self._Fs @ self.x + self._gus * u + self._g0s  # (nd, 6)
-        nu = z[None, :] - xp @ self._H.T  # (nd, nz)
-        xu = np.einsum("dij,dj->di", self._Ts, xp + np.einsum("dij,dj->di", self._Ks, nu))
-        xu += self._t0s
-        ll = self._consts - 0.5 * np.einsum("di,dij,dj->d", nu, self._Sis, nu)
+        v, nz = self._v, self._nz
+        v[:6], v[6], v[7 : 7 + nz] = self.x, u, z
+        out = (self._W @ v).reshape(len(DOMAINS), self._rows)
+        xu = out[:, :6]
+        innov = out[:, 6 : 6 + nz]
+        ll = self._consts - 0.5 * np.einsum("di,di->d", innov, innov)
+        ll -= (np.clip(out[:, 6 + nz :], 0.0, 50.0) * self._pen_mask).sum(1)
         cur = DOMAINS.index(self.domain)
-        prior = np.full(nd, math.log((1 - p_stay) / (nd - 1)))
-        prior[cur] = math.log(p_stay)
-        ll += prior + self._consistency_all(xu, u)
+        ll += self._log_move
+        ll[cur] += self._log_stay - self._log_move
         ib = int(np.argmax(ll))
         best = DOMAINS[ib]
         w = np.exp(ll - ll[ib])
-        w /= w.sum()
-        self.prob = dict(zip(DOMAINS, w.tolist(), strict=True))
-        post = {d: xu[i] for i, d in enumerate(DOMAINS)}
+        self._weights = w / w.sum()
         # Hysteresis: a new domain must win min_dwell periods in a row.
         events = []
         if best != self.domain:
@@ -193,12 +258,11 @@ class PhaseEstimator:
                 self._candidate_count = 0
         else:
             self._candidate, self._candidate_count = best, 0
-        self.x = post[self.domain]
+        self.x = xu[DOMAINS.index(self.domain)].copy()
         if not self.domain.stance and not best.stance:  # not while a touchdown is pending
-            m = self.model
-            zf = m.foot_height(self.x[:3])
+            zf = float(self._foot_row @ self.x[:3]) + self._foot_offset
             if zf >= 0.0:  # the last flight estimate with the foot still above the ground
-                self._flight_prev = (t, zf, m.foot_velocity(self.x[3:]))
+                self._flight_prev = (t, zf, float(self._foot_row @ self.x[3:]))
         # Apex: total momentum crosses zero going down, in flight.
         p_now = self.model.momentum(self.x[3:])
         if (
@@ -212,19 +276,6 @@ class PhaseEstimator:
             self._apex_armed = False
         self._p_prev = p_now
         return self._output(t, u, events)
-
-    def _consistency_all(self, xu: np.ndarray, u: float) -> np.ndarray:
-        """Log-penalties of all domains at once (tensile contacts, penetration)."""
-        X = np.concatenate(
-            [xu, np.full((len(xu), 1), u), np.zeros((len(xu), 1)), np.ones((len(xu), 1))], axis=1
-        )
-        lam = np.einsum("dci,di->dc", self._Lpad, X)
-        tensile = np.where(self._Lmask & (lam < -TENSILE_N), (-lam - TENSILE_N) / TENSILE_N, 0.0)
-        pen = -np.minimum(50.0, tensile).sum(1)
-        depth = -(xu[:, :3] @ self._gap_rows + self._gap_offsets) - self._gap_tol
-        inside = self._gap_open & (depth > 0.0)
-        pen -= np.where(inside, np.minimum(50.0, depth / (0.5 * self._gap_tol)), 0.0).sum(1)
-        return pen
 
     def _transition(self, a: Domain, b: Domain, t: float):
         ev = []
@@ -264,6 +315,24 @@ class PhaseEstimator:
             ev.append(("bottom_release", a, b))
         return ev
 
+    def _time_to_touchdown(self, u: float) -> float:
+        """When the foot will reach the ground [s from now], from the current flight estimate
+        and the force held; NaN in stance or beyond the prediction horizon."""
+        rows = self._gap_ahead.get(self.domain)
+        if rows is None:
+            return math.nan
+        X = self._X9
+        X[:6], X[6] = self.x, u
+        ahead = rows @ X
+        below = np.flatnonzero(ahead <= 0.0)
+        if not len(below):
+            return math.nan
+        j = int(below[0])
+        g0 = float(ahead[j - 1]) if j else float(self._foot_row @ self.x[:3]) + self._foot_offset
+        g1 = float(ahead[j])
+        frac = g0 / (g0 - g1) if g0 > 0.0 else 0.0  # linear between the two periods
+        return (j + frac) * self.cfg.period
+
     def _output(self, t, u, events) -> EstimatorOutput:
         m, x, d = self.model, self.x, self.domain
         Lb = self._f[d][8]
@@ -273,17 +342,20 @@ class PhaseEstimator:
             f[STOP] = -f.pop(BOTTOM)  # HopState.hardstop_force: < 0 at the lower end
         return EstimatorOutput(
             t=t,
+            time_to_touchdown=self._time_to_touchdown(u),
             domain=d,
-            confidence=float(self.prob.get(d, 0.0)),
+            confidence=float(self._weights[DOMAINS.index(d)]),
             x=x.copy(),
             hop_index=self.hop_index,
             time_since_touchdown=(t - self.t_touchdown)
             if self.t_touchdown is not None
             else math.nan,
-            foot_height=0.0 if d.stance else max(0.0, m.foot_height(x[:3])),
+            foot_height=0.0
+            if d.stance
+            else max(0.0, float(self._foot_row @ x[:3]) + self._foot_offset),
             ground_force=max(0.0, float(f.get(GROUND, 0.0))),
             hardstop_force=float(f.get(STOP, 0.0)),
-            energy=m.energy(x[:3], x[3:]).total,
+            energy=m.total_energy(x),
             events=events,
         )
 
@@ -307,6 +379,15 @@ class SampleEstimator:
         self.last: EstimatorOutput | None = None
         self._t_last: float | None = None
         self.counts = {"samples": 0, "events": 0, "predicted": 0, "resent": 0, "restarts": 0}
+        self._built: dict[tuple, PhaseEstimator] = {}  # measured subset -> a filter bank
+
+    def warm(self, measured_pos, measured_vel):
+        """Build the filter bank of a measured subset ahead (tens of milliseconds), so that
+        the first sample of a robot that measures it costs one period, not the build."""
+        key = (tuple(bool(v) for v in measured_pos), tuple(bool(v) for v in measured_vel))
+        if key not in self._built:
+            cfg = dataclasses.replace(self.cfg, measured_pos=key[0], measured_vel=key[1])
+            self._built[key] = PhaseEstimator(self.model, cfg)
 
     def update(self, t: float, pos, vel, u: float) -> tuple[EstimatorOutput, bool]:
         """(output, repeated): ``repeated`` when the sample was the previous one again."""
@@ -320,12 +401,12 @@ class SampleEstimator:
                 self.counts["restarts"] += 1
         pos, vel = np.asarray(pos, float), np.asarray(vel, float)
         if self.est is None:
-            cfg = dataclasses.replace(
-                self.cfg,
-                measured_pos=tuple(bool(v) for v in np.isfinite(pos)),
-                measured_vel=tuple(bool(v) for v in np.isfinite(vel)),
+            key = (
+                tuple(bool(v) for v in np.isfinite(pos)),
+                tuple(bool(v) for v in np.isfinite(vel)),
             )
-            self.est = PhaseEstimator(self.model, cfg)
+            self.warm(*key)
+            self.est = self._built[key]  # (reset below: a restart reuses it)
             x0 = np.zeros(6)
             x0[:3] = np.where(np.isfinite(pos), pos, 0.0)
             self.est.reset(x0)

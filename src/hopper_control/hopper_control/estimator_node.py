@@ -7,7 +7,8 @@ Publishes:  hop_state (hopper_msgs/HopState, qos_stream), hop_events (hopper_msg
 Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std_scale,
   vel_std_scale (multipliers of the default measurement noise). The measured subset is taken
   from the first joint_states message (NaN = not measured); resends, lost samples and resets
-  are handled by :class:`hopper_control.estimator.SampleEstimator`.
+  are handled by :class:`hopper_control.estimator.SampleEstimator`. In a control chain (the
+  loop host) joint_states is not subscribed: the robot interface calls the core each period.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from .ros_conversions import hop_event_msg, hop_state_msg
 
 
 class EstimatorNode(Node):
-    def __init__(self, **overrides):
+    def __init__(self, chained: bool = False, **overrides):
         super().__init__(
             "hopper_estimator",
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
@@ -53,10 +54,13 @@ class EstimatorNode(Node):
             vel_std=tuple(vs * v for v in base.vel_std),
         )
         self.core: SampleEstimator | None = None
+        # Measured subsets to build the filter for ahead (the robot interface's, when known).
+        self.warm_subsets: list[tuple] = []
         self._last_state: HopState | None = None
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
-        self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
+        if not chained:  # chained: the robot interface's loop calls the core directly
+            self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
         self.pub_state = self.create_publisher(HopState, "hop_state", qos_stream())
         self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_events())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -65,16 +69,22 @@ class EstimatorNode(Node):
     def on_params(self, msg):
         # Rebuilt with the new model; the filter starts at the next sample.
         self.core = SampleEstimator(HopperModel(params_from_msg(msg)), self.cfg)
+        for subset in self.warm_subsets:
+            self.core.warm(*subset)
 
     def on_joints(self, msg: JointState):
         if self.core is None:
             return
         pos, vel, u = joint_state_sample(msg)
         out, repeated = self.core.update(stamp_to_float(msg.header.stamp), pos, vel, u)
+        self.publish_estimate(out, repeated, msg.header.stamp, u)
+
+    def publish_estimate(self, out, repeated: bool, stamp, u: float):
+        """hop_state (and hop_events) of an estimate."""
         if repeated:  # answer a resend with the very same state
             self.pub_state.publish(self._last_state)
             return
-        state = hop_state_msg(out, msg.header.stamp, u)
+        state = hop_state_msg(out, stamp, u)
         for kind, a, b in out.events:
             self.pub_events.publish(hop_event_msg(kind, a, b, state))
         self.pub_state.publish(state)

@@ -5,14 +5,10 @@ from __future__ import annotations
 
 import math
 
-from hopper_description.model import EVENT_IMPACT, EVENT_RELEASE
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopState
+from hopper_ros.ros_conversions import EVENT_CODES
 
 from .controller import Command
-
-# Event names of the model (and "apex") -> HopEvent codes: the constant of the same name.
-EVENT_CODES = {k: getattr(HopEvent, k.upper()) for k in (*EVENT_IMPACT, *EVENT_RELEASE, "apex")}
-EVENT_KINDS = {v: k for k, v in EVENT_CODES.items()}
 
 
 def hop_state_msg(out, stamp, u: float) -> HopState:
@@ -23,6 +19,7 @@ def hop_state_msg(out, stamp, u: float) -> HopState:
     s.domain_confidence = float(out.confidence)
     s.hop_index = int(out.hop_index)
     s.time_since_touchdown = float(out.time_since_touchdown)
+    s.time_to_touchdown = float(out.time_to_touchdown)
     s.q = out.x[:3].tolist()
     s.qd = out.x[3:].tolist()
     s.foot_height = float(out.foot_height)

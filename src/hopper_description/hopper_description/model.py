@@ -225,6 +225,10 @@ class HopperModel:
         self._height_offsets = np.array([0.0, -p.l_mover, -p.l_leg])
         self._masses = masses
         self.contacts = make_contacts(p)
+        # Gravity potential g m . (T q + offsets) = grav_row . q + grav_0 (explicit positions).
+        self._grav_row = p.g * masses @ T
+        self._grav_0 = float(p.g * masses @ self._height_offsets)
+        self._k_diag = np.diag(self.K).copy()
 
     # ----------------------------------------------------------------------------------------
     # continuous dynamics
@@ -396,6 +400,14 @@ class HopperModel:
     def kinetic_energy(self, qd) -> float:
         """1/2 q'^T M q' [J]."""
         return 0.5 * float(qd @ self.M @ qd)
+
+    def total_energy(self, x) -> float:
+        """Kinetic + gravity + spring energy [J] of a state x = (q, q'): :meth:`energy` in one
+        expression, for a control period."""
+        q, qd = x[:3], x[3:6]
+        return float(
+            0.5 * (qd @ self.M @ qd + self._k_diag @ (q * q)) + self._grav_row @ q + self._grav_0
+        )
 
     def power_balance(self, q, qd, u: float) -> tuple[float, float]:
         """(actuator power u*y', damping dissipation q'^T C q') [W]."""

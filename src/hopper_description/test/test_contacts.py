@@ -74,3 +74,9 @@ def test_project_snaps_only_nearly_closed_contacts():
     assert M.foot_height(snapped) == 0.0 and snapped[S.Y] == 0.0
     far = np.array([P.l_leg + 0.1, 0.01, 0.0])
     assert (M.project(far) == far).all()
+
+
+def test_total_energy_is_the_sum_of_the_energy_terms():
+    for _ in range(5):
+        x = RNG.normal(scale=0.1, size=6) + np.array([0.5, 0.02, 0.0, 0, 0, 0])
+        assert M.total_energy(x) == pytest.approx(M.energy(x[:3], x[3:]).total, rel=1e-12)

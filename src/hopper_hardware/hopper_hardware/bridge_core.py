@@ -21,6 +21,7 @@ from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
     F_BODY_OK,
+    F_LATE,
     F_MOVER_OK,
     F_SPRING_OK,
     Calibration,
@@ -47,6 +48,8 @@ COUNTERS = (
     "cmd_rejected_nonfinite",
     "cmd_clamped_peak",
     "cmd_derated_thermal",
+    "cmd_unmatched",
+    "board_late",
     "cmd_ignored_inactive",
     "watchdog_zeroed",
     "link_lost",
@@ -63,6 +66,9 @@ class BridgeConfig:
     link_timeout: float = 0.05  # [s] no sensor frame this long: link lost
     keepalive_period: float = 0.01  # [s] zero frames while idle or in the safe state
     spring_sensor: bool = True  # the board measures the series-spring deflection
+    # The board applies the answer to sample k at the start of period k + delay (wire v2): a
+    # constant actuation delay the controller knows; 0 = as soon as it arrives (lockstep).
+    actuation_delay_periods: int = 2
 
 
 @dataclass
@@ -96,6 +102,8 @@ class BridgeCore:
         self.last_flags = 0
         self.latency_samples: list[float] = []  # command send -> echoed by the board [s]
         self._sent_at: dict[int, float] = {}
+        self._seq_of_stamp: dict[int, int] = {}  # published stamp [us] -> sensor sequence
+        self._answers = 0  # sensor sequence the command being framed answers
 
     # -- receive ---------------------------------------------------------------------------
     def receive(self, data: bytes, addr, now: float) -> Sample | None:
@@ -145,8 +153,15 @@ class BridgeCore:
                 del self.latency_samples[:50_000]
         self.last_cmd_echo = pkt.cmd_echo
         self.last_flags = pkt.flags
+        if pkt.flags & F_LATE:
+            c["board_late"] += 1
+        stamp = board + self._offset
+        self._seq_of_stamp[round(stamp * 1e6)] = pkt.seq
+        if len(self._seq_of_stamp) > 512:
+            for k in list(self._seq_of_stamp)[:256]:
+                del self._seq_of_stamp[k]
         return Sample(
-            board + self._offset,
+            stamp,
             self.cal.positions(pkt),
             self.cal.force_of(pkt.current_ma),
             pkt.flags,
@@ -154,10 +169,21 @@ class BridgeCore:
         )
 
     # -- command ---------------------------------------------------------------------------
-    def command(self, force: float, now: float, safe: bool = False) -> bytes:
+    def command(
+        self, force: float, now: float, safe: bool = False, answers: float | None = None
+    ) -> bytes:
         """A force command [N] from the controller: the frame to send (always a safe one).
-        ``safe``: the controller's own safe-state command (not an answer to a sample)."""
+        ``safe``: the controller's own safe-state command (not an answer to a sample);
+        ``answers``: the stamp [s] of the sample it answers (the board applies it
+        ``actuation_delay_periods`` after that sample); None: the newest sample."""
         c = self.counters
+        self._answers = self._rx_seq or 0
+        if answers is not None:
+            seq = self._seq_of_stamp.get(round(answers * 1e6))
+            if seq is None:
+                c["cmd_unmatched"] += 1  # not a sample we published: the newest one
+            else:
+                self._answers = seq
         c["commands"] += 1
         self.limits.advance(now)
         f = self.limits.limited(force)
@@ -201,7 +227,9 @@ class BridgeCore:
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
         flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)
-        pkt = CommandPacket(self._tx_seq, int(now * 1e6), current_ma, flags, self._rx_seq or 0)
+        echo = (self._rx_seq or 0) if safe else self._answers
+        delay = 0 if safe else self.cfg.actuation_delay_periods
+        pkt = CommandPacket(self._tx_seq, int(now * 1e6), current_ma, flags, echo, delay)
         frame = encode_command(pkt, self.cal.limit_ma)
         self.counters["tx_packets"] += 1
         self._last_tx = now

@@ -18,9 +18,12 @@ Publishes (relative names):
   /diagnostics      diagnostic_msgs/DiagnosticArray  link state, every drop and fault counter,
                     thermal state, command latency (1 Hz).
 Subscribes:
-  actuator/command  hopper_msgs/ActuatorCommand   best effort; MODE_DISABLED sends zero.
-Parameters: model, params_file, peer_host, peer_port, local_port, watchdog_timeout [s],
-  link_timeout [s], spring_sensor, autostart (configure + activate at start).
+  actuator/command  hopper_msgs/ActuatorCommand   best effort; MODE_DISABLED sends zero; the
+                    command's stamp names the sample it answers (not subscribed when a control
+                    chain runs in this process: the chain answers every sample directly).
+Parameters: model, parameter_file, peer_host, peer_port, local_port, watchdog_timeout [s],
+  link_timeout [s], spring_sensor, actuation_delay_periods (the board applies the answer to
+  sample k at the start of period k + this; 0 = at once), autostart (configure + activate).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from hopper_description.parameters import ParameterError, default_params, load_params
+from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc
 from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.wire import F_ENABLED
 from hopper_msgs.msg import ActuatorCommand
@@ -47,6 +51,7 @@ from hopper_ros.node_util import (
     qos_latched,
     qos_stream,
     run_node,
+    stamp_to_float,
     time_msg,
 )
 from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
@@ -55,13 +60,13 @@ NAN3 = [math.nan] * 3
 
 
 class BridgeNode(LifecycleNode):
-    def __init__(self, **overrides):
+    def __init__(self, chain=None, **overrides):
         super().__init__(
             "hopper_bridge",
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
         )
         self.p_model = declare(self, "model", "double", "robot model", ["double", "single"])
-        self.p_file = declare(self, "params_file", "", "parameter YAML ('' = model defaults)")
+        self.p_file = declare(self, "parameter_file", "", "parameter YAML ('' = model defaults)")
         self.peer_host = declare(self, "peer_host", "127.0.0.1", "the board's IPv4 address")
         self.peer_port = declare(self, "peer_port", 27000, "the board's UDP port", (1, 65535))
         self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
@@ -72,6 +77,16 @@ class BridgeNode(LifecycleNode):
             self, "link_timeout", 0.05, "link lost after [s] without sensors", (2e-3, 10.0)
         )
         self.spring_sensor = declare(self, "spring_sensor", True, "board measures the spring")
+        self.delay = declare(
+            self, "actuation_delay_periods", 2, "sample to applied [periods]", (0, 20)
+        )
+        self.rt_priority = declare(
+            self, "rt_priority", 0, "SCHED_FIFO priority of the receive thread, 0: none", (0, 99)
+        )
+        self.rt_status: dict[str, str] = {}
+        self.chain = chain  # a control chain answering every sample in this process, or None
+        self.timing = PeriodTiming(1e-3)
+        self._wall_minus_mono = time.time() - time.monotonic()
         autostart = declare(self, "autostart", False, "configure and activate at start")
         self.core: BridgeCore | None = None
         self.sock: socket.socket | None = None
@@ -106,6 +121,7 @@ class BridgeNode(LifecycleNode):
             watchdog_timeout=self.watchdog,
             link_timeout=self.link_timeout,
             spring_sensor=self.spring_sensor,
+            actuation_delay_periods=self.delay,
         )
         self.core = BridgeCore(params, cfg)
         try:
@@ -122,13 +138,12 @@ class BridgeNode(LifecycleNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._pubs = [self.pub_js, self.pub_par, self.pub_diag]
         self.pub_par.publish(params_to_msg(params))
-        self._sub = self.create_subscription(
-            ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
-        )
-        self._timers = [
-            self.create_timer(0.002, self.on_tick),
-            self.create_timer(1.0, self.publish_diagnostics),
-        ]
+        if self.chain is None:
+            self._sub = self.create_subscription(
+                ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
+            )
+        # The watchdogs tick in the receive thread (no 500 Hz timer competing for the GIL).
+        self._timers = [self.create_timer(1.0, self.publish_diagnostics)]
         self._running = True
         self._rx_thread = threading.Thread(target=self._receive_loop, daemon=True)
         self._rx_thread.start()
@@ -170,6 +185,11 @@ class BridgeNode(LifecycleNode):
         for _ in range(3):  # UDP: say it more than once
             self._send(frame)
             time.sleep(0.001)
+
+    @property
+    def measured_subset(self) -> tuple:
+        """(positions, velocities) measured of (z_b, y, delta): the board's encoders."""
+        return (True, True, bool(self.spring_sensor)), (False, False, False)
 
     def leave_safe(self):
         """Whatever the state: zero current, disabled, link closed."""
@@ -214,10 +234,18 @@ class BridgeNode(LifecycleNode):
         # by up to five control periods.
         sys.setswitchinterval(2e-4)
         sock = self.sock
-        wall_minus_mono = time.time() - time.monotonic()
+        wall_minus_mono = self._wall_minus_mono
+        self.rt_status = configure_process(self.rt_priority)  # this thread: the sample path
+        if self.chain is not None:
+            freeze_gc()
+        next_tick = 0.0
         while self._running:
+            now = self._now()
+            if now >= next_tick:  # link and command watchdogs, keepalive: every 2 ms
+                self.on_tick()
+                next_tick = now + 0.002
             try:
-                ready, _, _ = select.select([sock], [], [], 0.05)
+                ready, _, _ = select.select([sock], [], [], 0.002)
                 if not ready:
                     continue
                 data, addr = sock.recvfrom(2048)
@@ -228,15 +256,32 @@ class BridgeNode(LifecycleNode):
                 sample = self.core.receive(data, addr, now)
             if sample is None:
                 continue
-            if math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1]):
-                stamp = time_msg(sample.stamp + wall_minus_mono)
-                self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
+            if not (math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1])):
+                continue
+            stamp = time_msg(sample.stamp + wall_minus_mono)
+            self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
+            if self.chain is not None:
+                self._answer(sample, stamp, now)
+
+    def _answer(self, sample, stamp, arrived: float):
+        """The control chain's answer to a sample, sent at once (no DDS hop)."""
+        cmd = self.chain(stamp, sample.stamp, sample.positions, NAN3, sample.force)
+        if cmd is None:
+            return
+        force = cmd.force if cmd.enabled else 0.0
+        with self._lock:
+            frame = self.core.command(force, self._now(), False, answers=sample.stamp)
+        self._send(frame)
+        done = self._now()
+        self.timing.record(arrived - sample.stamp, done - arrived)
+        self.timing.collect_if_slack(1e-3 - (done - arrived))
 
     def on_command(self, msg: ActuatorCommand):
         force = msg.force if msg.mode == ActuatorCommand.MODE_FORCE else 0.0
         safe = msg.source == ActuatorCommand.SOURCE_SAFE
+        answers = stamp_to_float(msg.header.stamp) - self._wall_minus_mono
         with self._lock:
-            frame = self.core.command(force, self._now(), safe)
+            frame = self.core.command(force, self._now(), safe, answers=answers)
         self._send(frame)
 
     def on_tick(self):
@@ -261,6 +306,9 @@ class BridgeNode(LifecycleNode):
         else:
             st.level, st.message = DiagnosticStatus.OK, "ok"
         values = {**c, "link_ok": link_ok, "active": active, "board_enabled": board_enabled}
+        values.update(self.rt_status)
+        if self.chain is not None:
+            values.update(self.timing.summary())
         values["thermal_theta"] = f"{theta:.4f}"
         values["current_limit_A"] = f"{lim:.3f}"
         if lat:

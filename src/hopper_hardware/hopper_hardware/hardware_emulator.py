@@ -30,11 +30,13 @@ import numpy as np
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
+from hopper_description.realtime import configure_process, freeze_gc
 from hopper_hardware.wire import (
     C_ENABLE,
     C_SAFE,
     F_BODY_OK,
     F_ENABLED,
+    F_LATE,
     F_MOVER_OK,
     F_SPRING_OK,
     F_WATCHDOG,
@@ -88,7 +90,17 @@ class Board:
         self._last_cmd_t = -math.inf
         self.t = 0.0
         self.seq = 0
-        self.counters = {"cmd_applied": 0, "cmd_rejected": 0, "cmd_stale": 0, "watchdog": 0}
+        self.counters = {
+            "cmd_applied": 0,
+            "cmd_rejected": 0,
+            "cmd_stale": 0,
+            "cmd_late": 0,  # arrived after the start of the period it was for
+            "cmd_missing": 0,  # enabled periods without the command for them (previous held)
+            "watchdog": 0,
+            "late_periods": 0,  # the board's own loop sampled late
+        }
+        self.pending: dict[int, CommandPacket] = {}  # sensor sequence -> command for its period
+        self.delayed = False  # the newest command came with a delay (real-time schedule)
         self.applied: list[int] = []  # every setpoint applied [mA] (tests check the limits)
         self.apexes: list[dict] = []
         self.truth_log = None  # an open text file: true apexes as JSON lines
@@ -101,8 +113,10 @@ class Board:
         self.hold = False
 
     def on_command(self, data: bytes, now: float | None = None) -> bool:
-        """Parse a command frame; apply it only if valid and newer. True if applied. With the
-        wall time ``now`` [s], the latency from the sample a command answers is recorded."""
+        """Parse a command frame; take it only if valid and newer. True if taken. A command
+        with a delay waits for the start of its period (:meth:`sensor_frame`); one that comes
+        after that start is late: dropped, counted, the previous command holds. With the wall
+        time ``now`` [s], the latency from the sample a command answers is recorded."""
         try:
             pkt = decode(data)
         except WireError:
@@ -120,13 +134,35 @@ class Board:
             sent = self.sent_at.pop(pkt.sensor_echo, None)
             if now is not None and sent is not None:
                 self.latencies.append(now - sent)
+            if pkt.delay:
+                self.delayed = True
+                if not seq_newer(pkt.target, self.seq):  # its period has begun
+                    self.counters["cmd_late"] += 1
+                    return False
+                self.pending[pkt.target] = pkt
+                return True
+        self._apply(pkt)
+        return True
+
+    def _apply(self, pkt: CommandPacket):
         self.enabled = bool(pkt.flags & C_ENABLE)
         self.current_ma = pkt.current_ma if self.enabled else 0
         self._last_cmd_t = self.t
         self.watchdog_tripped = False
         self.counters["cmd_applied"] += 1
         self.applied.append(self.current_ma)
-        return True
+
+    def _begin_period(self):
+        """The next period starts: apply the command scheduled for it, if it came."""
+        self.seq = (self.seq + 1) % 2**32
+        pkt = self.pending.pop(self.seq, None)
+        if pkt is not None:
+            self._apply(pkt)
+        elif self.delayed and self.enabled:
+            self.counters["cmd_missing"] += 1
+        if self.pending:  # anything for a period already gone (cannot happen, but bounded)
+            for k in [k for k in self.pending if not seq_newer(k, self.seq)]:
+                del self.pending[k]
 
     def step(self) -> list:
         """One control period of physics with the current held; returns the events."""
@@ -150,22 +186,28 @@ class Board:
                     self.truth_log.flush()
         return events
 
-    def sensor_frame(self, stamp_us: int, dropout: int | None = None) -> bytes:
+    def sensor_frame(self, stamp_us: int, dropout: int | None = None, late=False) -> bytes:
+        """Begin the next period: sample x(kT) with the current of the period just ended, then
+        apply the command scheduled for this period; returns the sensor frame."""
         pos, _ = self.sensors.measure(self.sim.x)
         b, m, s = self.cal.counts(*pos)
+        measured_ma = self.current_ma
+        self._begin_period()
         flags = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+        if late:
+            flags |= F_LATE
+            self.counters["late_periods"] += 1
         if dropout is not None:
             flags &= ~(F_BODY_OK, F_MOVER_OK, F_SPRING_OK)[dropout]
         if self.enabled:
             flags |= F_ENABLED
         if self.watchdog_tripped:
             flags |= F_WATCHDOG
-        self.seq = (self.seq + 1) % 2**32
         self.sent_at[self.seq] = time.monotonic()
         if len(self.sent_at) > 2000:
             for k in list(self.sent_at)[:1000]:
                 del self.sent_at[k]
-        pkt = SensorPacket(self.seq, stamp_us, b, m, s, self.current_ma, self._cmd_seq or 0, flags)
+        pkt = SensorPacket(self.seq, stamp_us, b, m, s, measured_ma, self._cmd_seq or 0, flags)
         return encode_sensor(pkt)
 
 
@@ -298,11 +340,15 @@ def run(
         if now - due > board.period:
             late += 1
         t_run = now - t0
+        # Commands that came during the sleep first: one may be scheduled for this period.
+        for data in link.receive(t_run):
+            board.on_command(data, now)
         # Sample x(kT) with the current that acted over the period just ended, stamped with the
         # sampling instant kT on the board's clock (a late loop is transport delay, not a later
-        # sample); then the newest command holds over [kT, (k+1)T].
+        # sample, and is flagged); then this period's command holds over [kT, (k+1)T].
         dropout = int(rng.integers(3)) if faults.dropout and rng.random() < faults.dropout else None
-        link.send(board.sensor_frame(round(due * 1e6), dropout), now, t_run)
+        frame = board.sensor_frame(round(due * 1e6), dropout, late=now - due > 0.25 * board.period)
+        link.send(frame, now, t_run)
         for data in link.receive(t_run):
             board.on_command(data, time.monotonic())
         board.step()
@@ -354,6 +400,9 @@ def main(argv=None) -> int:
         help="advance a period only when its command has arrived (reproducible tests)",
     )
     ap.add_argument("--truth-log", type=Path, help="write true apexes as JSON lines here")
+    ap.add_argument(
+        "--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0: none)"
+    )
     ap.add_argument("--summary", type=Path, help="write the counters as JSON here at exit")
     a = ap.parse_args(argv)
     for name in ("loss", "corrupt", "duplicate", "dropout"):
@@ -378,11 +427,14 @@ def main(argv=None) -> int:
     print(f"hardware_emulator: board on udp/{a.port}, bridge at {a.bridge_host}:{a.bridge_port}")
     sys.stdout.flush()
     log = open(a.truth_log, "w") if a.truth_log else None
+    rt = configure_process(a.rt_priority)
+    freeze_gc()
     try:
         counters = run(board, link, faults, a.duration, log, a.lockstep)
     finally:
         if log:
             log.close()
+    counters.update(rt)
     print(f"hardware_emulator: {json.dumps(counters)}")
     if a.summary:
         a.summary.write_text(json.dumps(counters))

@@ -1,4 +1,4 @@
-"""Wire protocol v1 between the hardware bridge and the robot's board (ROS-free).
+"""Wire protocol v2 between the hardware bridge and the robot's board (ROS-free).
 
 Specification: ``docs/wire_protocol.md``. Every packet is one frame::
 
@@ -22,13 +22,13 @@ import zlib
 from dataclasses import dataclass
 
 MAGIC = b"HP"
-VERSION = 1
+VERSION = 2
 SENSOR = 1  # board -> bridge
 COMMAND = 2  # bridge -> board
 
 _HEADER = struct.Struct("<2sBBIQ")
 _SENSOR = struct.Struct("<iiiiIHH")  # body, mover, spring [counts], current [mA], echo, flags, pad
-_COMMAND = struct.Struct("<iHHI")  # current setpoint [mA], flags, pad, sensor echo
+_COMMAND = struct.Struct("<iHHI")  # current setpoint [mA], flags, delay [periods], sensor echo
 _CRC = struct.Struct("<I")
 SENSOR_SIZE = _HEADER.size + _SENSOR.size + _CRC.size  # 44 bytes
 COMMAND_SIZE = _HEADER.size + _COMMAND.size + _CRC.size  # 32 bytes
@@ -42,6 +42,7 @@ F_MOVER_OK = 1 << 3  # mover encoder reading valid
 F_SPRING_OK = 1 << 4  # series-spring deflection reading valid
 F_WATCHDOG = 1 << 5  # the board's own command watchdog has zeroed the current
 F_FAULT = 1 << 6  # driver fault (over-current, over-temperature)
+F_LATE = 1 << 7  # the board's own loop sampled this period late (more than a quarter period)
 # Command flags.
 C_ENABLE = 1 << 0  # enable the motor driver; 0 = disabled, current ignored
 C_SAFE = 1 << 1  # sent by the bridge's own timer (watchdog, keepalive, safe state), not an
@@ -77,7 +78,16 @@ class CommandPacket:
     stamp_us: int  # bridge clock [us]
     current_ma: int  # current setpoint [mA]
     flags: int
-    sensor_echo: int  # sequence of the newest sensor packet the bridge had
+    sensor_echo: int  # sequence of the sensor packet this command answers
+    # Periods after that sample at whose start the board applies it: at the start of the
+    # period of sensor packet ``sensor_echo + delay``; 0: as soon as it arrives (safe frames,
+    # lockstep). A command that arrives after its period began is late: dropped and counted.
+    delay: int = 0
+
+    @property
+    def target(self) -> int:
+        """Sequence of the sensor packet whose period the command is for."""
+        return (self.sensor_echo + self.delay) % U32
 
 
 def _frame(kind: int, seq: int, stamp_us: int, payload: bytes) -> bytes:
@@ -103,12 +113,15 @@ def encode_command(p: CommandPacket, limit_ma: int) -> bytes:
     range is ever put on the wire."""
     if not isinstance(p.current_ma, int) or abs(p.current_ma) > limit_ma:
         raise ValueError(f"current setpoint {p.current_ma!r} mA outside +-{limit_ma} mA")
-    payload = _COMMAND.pack(p.current_ma, p.flags & 0xFFFF, 0, p.sensor_echo % U32)
+    if not 0 <= p.delay <= 0xFFFF:
+        raise ValueError(f"delay {p.delay!r} periods outside [0, 65535]")
+    payload = _COMMAND.pack(p.current_ma, p.flags & 0xFFFF, p.delay, p.sensor_echo % U32)
     return _frame(COMMAND, p.seq, p.stamp_us, payload)
 
 
 def decode(data: bytes) -> SensorPacket | CommandPacket:
-    """Parse and check one frame; raises WireError(kind) for anything not a valid v1 frame."""
+    """Parse and check one frame; raises WireError(kind) for anything not a valid frame of
+    this version."""
     n = len(data)
     if n < _HEADER.size + _CRC.size:
         raise WireError("malformed", f"{n} bytes is shorter than a frame")
@@ -127,8 +140,8 @@ def decode(data: bytes) -> SensorPacket | CommandPacket:
     if kind == SENSOR:
         b, m, s, i, echo, flags, _ = _SENSOR.unpack_from(data, _HEADER.size)
         return SensorPacket(seq, stamp, b, m, s, i, echo, flags)
-    cur, flags, _, echo = _COMMAND.unpack_from(data, _HEADER.size)
-    return CommandPacket(seq, stamp, cur, flags, echo)
+    cur, flags, delay, echo = _COMMAND.unpack_from(data, _HEADER.size)
+    return CommandPacket(seq, stamp, cur, flags, echo, delay)
 
 
 def _sat(v: int) -> int:

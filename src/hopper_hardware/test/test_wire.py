@@ -13,11 +13,13 @@ from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.hardware_emulator import Board
 from hopper_hardware.wire import (
     C_ENABLE,
+    C_SAFE,
     COMMAND_SIZE,
     F_BODY_OK,
     F_MOVER_OK,
     F_SPRING_OK,
     SENSOR_SIZE,
+    VERSION,
     Calibration,
     CommandPacket,
     SensorPacket,
@@ -70,7 +72,7 @@ def test_every_single_byte_error_is_caught():
 
 def test_version_and_length_are_checked():
     frame = bytearray(sensor(5))
-    frame[2] = 2
+    frame[2] = VERSION + 1
     frame[-4:] = struct.pack("<I", zlib.crc32(bytes(frame[:-4])))
     with pytest.raises(WireError) as e:
         decode(bytes(frame))
@@ -327,3 +329,54 @@ def test_sensor_dropout_is_counted_and_marked_invalid():
     no_spring = BridgeCore(P, BridgeConfig(spring_sensor=False))
     assert no_spring.receive(sensor(1, flags=F_BODY_OK | F_MOVER_OK), PEER, 0.0) is not None
     assert no_spring.counters["sensor_dropout"] == 0  # a board without the sensor
+
+
+def test_command_names_the_sample_it_answers_and_the_delay():
+    core = active_core(actuation_delay_periods=2, watchdog_timeout=1e9, link_timeout=1e9)
+    s2 = core.receive(sensor(2), PEER, 0.002)
+    core.receive(sensor(3), PEER, 0.003)
+    pkt = decode(core.command(10.0, 0.0031, answers=s2.stamp))
+    assert pkt.sensor_echo == 2 and pkt.delay == 2 and pkt.target == 4
+    newest = decode(core.command(10.0, 0.0032))  # no stamp: the newest sample
+    assert newest.sensor_echo == 3
+    unknown = decode(core.command(10.0, 0.0033, answers=123.0))
+    assert unknown.sensor_echo == 3 and core.counters["cmd_unmatched"] == 1
+    safe = decode(core.command(0.0, 0.0034, safe=True))
+    assert safe.delay == 0 and safe.flags & C_SAFE
+
+
+def board_command(seq, ma, echo, delay, flags=C_ENABLE):
+    return encode_command(CommandPacket(seq, 0, ma, flags, echo, delay), 22500)
+
+
+def test_board_applies_a_delayed_command_at_the_start_of_its_period():
+    board = Board(P, 0.3)
+    board.sensor_frame(0)  # sample 1
+    assert board.on_command(board_command(1, 1000, echo=1, delay=2))  # for period 3
+    assert board.current_ma == 0
+    board.step()
+    board.sensor_frame(0)  # sample 2: nothing scheduled, the previous (zero) holds
+    assert board.current_ma == 0
+    board.step()
+    frame = decode(board.sensor_frame(0))  # sample 3: the command's period begins
+    assert board.current_ma == 1000 and frame.current_ma == 0  # measured over period 2
+    assert board.counters["cmd_late"] == 0
+
+
+def test_board_drops_and_counts_a_late_command_and_holds_the_previous():
+    board = Board(P, 0.3)
+    board.sensor_frame(0)  # sample 1
+    board.on_command(board_command(1, 1000, echo=1, delay=1))
+    board.step()
+    board.sensor_frame(0)  # sample 2: 1000 mA applied
+    assert board.current_ma == 1000
+    board.step()
+    board.sensor_frame(0)  # sample 3 began; the answer to sample 2 (for period 3) is late
+    assert board.current_ma == 1000 and board.counters["cmd_missing"] == 1
+    assert not board.on_command(board_command(2, 3000, echo=2, delay=1))
+    assert board.counters["cmd_late"] == 1 and board.current_ma == 1000
+    # An on-time answer is applied at its period again.
+    board.on_command(board_command(3, 2000, echo=3, delay=1))
+    board.step()
+    board.sensor_frame(0)
+    assert board.current_ma == 2000

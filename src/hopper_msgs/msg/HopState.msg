@@ -19,6 +19,8 @@ uint8 domain                   # one of DOMAIN_*
 float32 domain_confidence      # [0, 1]; 1 for ground truth
 uint32 hop_index               # number of touchdowns since start (0 before the first)
 float64 time_since_touchdown   # [s] since the latest touchdown; NaN before the first one
+float64 time_to_touchdown      # [s] predicted until the next touchdown (in flight, from the
+                               # flight's exact flow); NaN in stance or beyond a few periods
 float64[3] q                   # [m] (z_b, y, delta)
 float64[3] qd                  # [m/s] time derivatives of q
 float64 foot_height            # [m] foot above the ground (0 in stance)

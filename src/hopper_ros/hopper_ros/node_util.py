@@ -214,8 +214,9 @@ def run_nodes(factories, args=None) -> None:
     try:
         spin_until_shutdown(ex)
     finally:
-        for n in nodes:
+        for n in reversed(nodes):  # the last made first: a robot's loop stops before the rest
             leave_safe(n)
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
 

@@ -1,14 +1,19 @@
 """Message conversions shared by the hopper nodes: the parameter set <->
-hopper_msgs/HopperParameters, the robot interface's sample <-> sensor_msgs/JointState."""
+hopper_msgs/HopperParameters, the robot interface's sample <-> sensor_msgs/JointState, the
+model's event names <-> HopEvent codes."""
 
 from __future__ import annotations
 
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from hopper_description.model import JOINT_NAMES
+from hopper_description.model import EVENT_IMPACT, EVENT_RELEASE, JOINT_NAMES
 from hopper_description.parameters import NAMES, HopperParams, params_from_dict
-from hopper_msgs.msg import HopperParameters
+from hopper_msgs.msg import HopEvent, HopperParameters
+
+# Event names of the model (and "apex") -> HopEvent codes: the constant of the same name.
+EVENT_CODES = {k: getattr(HopEvent, k.upper()) for k in (*EVENT_IMPACT, *EVENT_RELEASE, "apex")}
+EVENT_KINDS = {v: k for k, v in EVENT_CODES.items()}
 
 
 def params_to_msg(p: HopperParams) -> HopperParameters:

@@ -305,7 +305,6 @@ class HybridSimulator:
         self._rec: list[tuple] = []
         self.events: list[Event] = []
         self._just_fired: str | None = None
-        self._last_u = math.nan
         self._record(self.X, self.domain, self.t)
 
     def flow(self, domain: Domain, kp: float = 0.0, kd: float = 0.0) -> _Flow:
@@ -355,9 +354,10 @@ class HybridSimulator:
     def _fast_period(self, u: float, h: float, record: bool) -> bool:
         """One full period with nothing near a guard: a single cached exponential (the common
         case of the simulator node). Returns False to fall back to the event-locating path."""
-        if u != self._last_u or self._just_fired is not None:
-            self._last_u = u
-            return False  # a new input may release or press a contact at once
+        if self._just_fired is not None:
+            return False  # right after an event the state sits on a guard
+        # With the new input in X0 the release guards (contact forces) already include it: a
+        # contact the new force would release at once has Gs <= tol and takes the event path.
         flow = self.flow(self.domain)
         E = flow.step_matrix(h)
         X0 = self.X

@@ -1,8 +1,11 @@
-"""Message conversions of the simulator node: the true state -> hopper_msgs/HopState."""
+"""Message conversions of the simulator node: the true state -> hopper_msgs/HopState, a true
+event -> hopper_msgs/HopEvent."""
 
 from __future__ import annotations
 
-from hopper_msgs.msg import HopState
+from hopper_msgs.msg import HopEvent, HopState
+from hopper_ros.node_util import time_msg
+from hopper_ros.ros_conversions import EVENT_CODES
 
 from .sim_core import Truth
 
@@ -15,6 +18,7 @@ def truth_msg(truth: Truth, stamp) -> HopState:
     s.domain_confidence = 1.0
     s.hop_index = truth.hop_index
     s.time_since_touchdown = truth.time_since_touchdown
+    s.time_to_touchdown = float("nan")
     s.q = truth.x[:3].tolist()
     s.qd = truth.x[3:].tolist()
     s.foot_height = truth.foot_height
@@ -23,3 +27,24 @@ def truth_msg(truth: Truth, stamp) -> HopState:
     s.energy = truth.energy
     s.actuator_force = truth.force
     return s
+
+
+def true_event_msg(event, model) -> HopEvent:
+    """A true event of the simulator (its exact time and state after it)."""
+    x = event.x_plus
+    e = HopEvent()
+    e.header.stamp = time_msg(event.t)
+    e.header.frame_id = "world"
+    e.event = EVENT_CODES[event.kind]
+    e.hop_index = event.hop
+    e.domain_before, e.domain_after = int(event.domain_before), int(event.domain_after)
+    s = e.state
+    s.header = e.header
+    s.domain = int(event.domain_after)
+    s.domain_confidence = 1.0
+    s.hop_index = event.hop
+    s.q, s.qd = x[:3].tolist(), x[3:].tolist()
+    s.time_to_touchdown = float("nan")
+    s.foot_height = max(0.0, model.foot_height(x[:3]))
+    s.energy = model.total_energy(x)
+    return e

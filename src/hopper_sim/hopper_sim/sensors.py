@@ -36,14 +36,22 @@ class SensorModel:
             [params.enc_body_resolution, params.enc_mover_resolution, params.enc_spring_resolution]
         )
         self.rng = np.random.default_rng(cfg.seed)
+        self._std = np.array([*cfg.pos_noise, *cfg.vel_noise])
+        self._noise = np.zeros((0, 6))
+        self._next = 0
+        self._pos_off = ~np.array(self.measured_pos)
+        self._vel_off = ~np.array(self.measured_vel)
 
     def measure(self, x) -> tuple[np.ndarray, np.ndarray]:
         """Measured positions and velocities (NaN where not measured) of the true state x."""
-        x = np.asarray(x, float)
-        pos = x[:3] + self.rng.normal(0.0, self.cfg.pos_noise)
-        vel = x[3:] + self.rng.normal(0.0, self.cfg.vel_noise)
+        if self._next >= len(self._noise):  # noise drawn in blocks: one draw per 1024 samples
+            self._noise = self.rng.normal(0.0, self._std, size=(1024, 6))
+            self._next = 0
+        y = np.asarray(x, float)[:6] + self._noise[self._next]
+        self._next += 1
+        pos, vel = y[:3], y[3:]
         if self.cfg.quantize:
             pos = np.round(pos / self.resolution) * self.resolution
-        pos[~np.array(self.measured_pos)] = np.nan
-        vel[~np.array(self.measured_vel)] = np.nan
+        pos[self._pos_off] = np.nan
+        vel[self._vel_off] = np.nan
         return pos, vel

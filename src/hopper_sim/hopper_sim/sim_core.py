@@ -6,8 +6,10 @@ stepping, perturbations, sensing and the true state (the simulator node only con
 * Lockstep: a command advances the simulation one control period only if it answers the
   current sample (its stamp equals the sample's time); a controller's own safe stop holds zero
   force without stepping.
-* Real time: the last command is held (zero-order hold); a watchdog zeroes it when commands
-  stop for ``watchdog_timeout`` [s] of wall time.
+* Real time: a command names the sample it answers and acts over the period that starts
+  ``actuation_delay_periods`` after that sample (0: at once), as the robot's board does; one
+  that arrives after its period began is late (counted, the previous command holds). A
+  watchdog zeroes the force when commands stop for ``watchdog_timeout`` [s] of wall time.
 * Perturbations: a kick of the state at the next apex (requested), or every n apexes.
 """
 
@@ -19,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hopper_description.actuator import OK, ActuatorLimits
-from hopper_description.model import BOTTOM, GROUND, STOP, HopperModel, S
+from hopper_description.model import BOTTOM, GROUND, STOP, HopperModel, S, contacts_of
 from hopper_description.parameters import HopperParams, ParameterError
 
 from .hybrid import HybridSimulator, apex_state
@@ -35,6 +37,8 @@ COUNTERS = (
     "resent",
     "disabled",
     "safe_commands",
+    "cmd_late",
+    "cmd_missing",
 )
 PERTURB_MAX = 0.1  # [m] largest position kick a caller may ask for
 
@@ -46,6 +50,7 @@ class SimConfig:
     watchdog_timeout: float = 0.02  # [s] real time: zero force when commands stop
     perturb_every: int = 0  # apexes between automatic kicks (0: never)
     perturb_size: float = 0.005  # [m] automatic kick of the body height, alternating sign
+    actuation_delay_periods: int = 0  # real time: the answer to sample k acts from k + this
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
 
@@ -70,6 +75,8 @@ class SimulatorCore:
         self.cfg = cfg or SimConfig()
         self.counters = dict.fromkeys(COUNTERS, 0)
         self._pending_kick: tuple[np.ndarray, np.ndarray] | None = None
+        self._scheduled: dict[int, tuple[float, bool]] = {}  # period -> (force, enabled)
+        self._delayed = False
         self.load(params, self.cfg.clearance)
         self.sensors = SensorModel(params, self.cfg.sensors)
 
@@ -80,6 +87,9 @@ class SimulatorCore:
             raise ParameterError(f"apex_clearance {clearance} m outside [0, 1] m")
         self.params = params
         self.model = HopperModel(params)
+        self._force_rows: dict = {}  # domain -> contact force rows on (x, u, du/dt, 1)
+        self._X = np.zeros(9)
+        self._X[8] = 1.0
         self.limits = ActuatorLimits(params)
         self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
         self.k = 0  # samples since the start
@@ -104,6 +114,24 @@ class SimulatorCore:
             self.counters["cmd_" + self.limits.verdict] += 1
         return self.force
 
+    def sample_index(self, stamp: float) -> int:
+        """The sample a stamp [s] names."""
+        return round(stamp / self.cfg.period)
+
+    def command_for(self, force: float, enabled: bool, sample: int):
+        """Real time: a command answering ``sample``; it acts over the period that starts
+        ``actuation_delay_periods`` later, or is late if that period has begun."""
+        d = self.cfg.actuation_delay_periods
+        if d == 0:
+            self.command(force, enabled)
+            return
+        self._delayed = True
+        target = sample + d
+        if target < self.k:
+            self.counters["cmd_late"] += 1
+            return
+        self._scheduled[target] = (force, enabled)
+
     def answers_current_sample(self, stamp: float) -> bool:
         """Lockstep: does a command stamped ``stamp`` [s] answer the current sample?"""
         if abs(stamp - self.t) > 0.25 * self.cfg.period:
@@ -123,14 +151,23 @@ class SimulatorCore:
             self.force = self.limits.apply(0.0, self.t)
 
     # -- physics ------------------------------------------------------------------------------
-    def step(self) -> int:
-        """Advance one control period with the applied force; returns the apexes passed."""
+    def step(self) -> list:
+        """Advance one control period with the applied force; returns its events
+        (:class:`hopper_sim.hybrid.Event`, true ones)."""
+        if self._delayed:
+            cmd = self._scheduled.pop(self.k, None)
+            if cmd is not None:
+                self.command(*cmd)
+            elif self.force != 0.0:
+                self.counters["cmd_missing"] += 1  # the previous command holds
+            if self._scheduled and min(self._scheduled) < self.k:
+                self._scheduled = {k: v for k, v in self._scheduled.items() if k >= self.k}
         events = self.sim.advance(self.force, self.cfg.period, record=False)
         self.k += 1
         n = sum(1 for e in events if e.kind == "apex")
         if n:
             self._on_apex(n)
-        return n
+        return events
 
     def request_perturbation(self, dq, dqd):
         """Kick the state by (dq [m], dqd [m/s]) at the next apex; raises ValueError if not
@@ -159,13 +196,25 @@ class SimulatorCore:
             self.sim.reset(x, None, self.sim.t)
 
     # -- outputs ------------------------------------------------------------------------------
+    def _contact_forces(self, domain, x) -> dict[str, float]:
+        """The model's constraint forces of the domain, from its cached affine rows."""
+        rows = self._force_rows.get(domain)
+        if rows is None:
+            rows = self._force_rows[domain] = self.model.augmented_flow(domain)[1]
+        X = self._X
+        X[:6], X[6] = x, self.force
+        f = {GROUND: 0.0, STOP: 0.0, BOTTOM: 0.0}
+        for c, lam in zip(contacts_of(domain), rows @ X, strict=True):
+            f[c] = float(lam)
+        return f
+
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         """Sensor reading (positions [m], velocities [m/s]; NaN where nothing is measured)."""
         return self.sensors.measure(self.sim.x)
 
     def truth(self) -> Truth:
         m, d, x = self.model, self.sim.domain, self.sim.x
-        f = m.contact_forces(x[:3], x[3:], self.force, d)
+        f = self._contact_forces(d, x)
         td = self.sim.t_touchdown
         return Truth(
             t=self.t,
@@ -176,6 +225,6 @@ class SimulatorCore:
             foot_height=max(0.0, m.foot_height(x[:3])),
             ground_force=float(f[GROUND]),
             hardstop_force=float(f[STOP] - f[BOTTOM]),
-            energy=m.energy(x[:3], x[3:]).total,
+            energy=m.total_energy(x),
             force=self.force,
         )

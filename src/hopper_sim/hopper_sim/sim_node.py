@@ -6,6 +6,8 @@ Publishes (relative names):
                     effort [N] (the motor force applied on the mover joint).
                     qos_stream (offered reliable, keep-last 1000).
   ground_truth      hopper_msgs/HopState    true state and domain. qos_stream.
+  ground_truth/events  hopper_msgs/HopEvent  true touchdowns and apexes (exact times and
+                    states): an evaluation needs no 1 kHz stream for them. qos_events.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
   /clock            rosgraph_msgs/Clock     lockstep mode only.
   /diagnostics      diagnostic_msgs/DiagnosticArray  command counters, mode, sim time.
@@ -27,6 +29,7 @@ The behaviour (actuator limits, lockstep, watchdog, perturbations) is
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -37,12 +40,14 @@ from sensor_msgs.msg import JointState
 
 from hopper_description.model import Domain
 from hopper_description.parameters import ParameterError, default_params, load_params
-from hopper_msgs.msg import ActuatorCommand, HopperParameters, HopState
+from hopper_description.realtime import PeriodicLoop
+from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
 from hopper_ros.node_util import (
     declare,
     publish_status,
     qos_best_effort,
+    qos_events,
     qos_latched,
     qos_stream,
     run_node,
@@ -51,13 +56,13 @@ from hopper_ros.node_util import (
 )
 from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
 
-from .ros_conversions import truth_msg
+from .ros_conversions import true_event_msg, truth_msg
 from .sensors import SENSOR_SETS, SensorConfig
 from .sim_core import SimConfig, SimulatorCore
 
 
 class SimulatorNode(Node):
-    def __init__(self, **overrides):
+    def __init__(self, chain=None, **overrides):
         super().__init__(
             "hopper_sim", parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]
         )
@@ -84,8 +89,13 @@ class SimulatorNode(Node):
             ),
             perturb_every=declare(self, "perturb_every", 0, "perturb every n apexes", (0, 1000)),
             perturb_size=declare(self, "perturb_size", 0.005, "apex height kick [m]", (0.0, 0.1)),
+            actuation_delay_periods=declare(
+                self, "actuation_delay_periods", 0, "real time: sample to applied", (0, 20)
+            ),
             sensors=sensors,
         )
+        priority = declare(self, "rt_priority", 0, "SCHED_FIFO priority, 0: none", (0, 99))
+        cpu = declare(self, "rt_cpu", -1, "CPU of the loop thread, -1: any", (-1, 1023))
         self.resend = declare(self, "resend_timeout", 0.05, "lockstep resend [s]", (1e-3, 10.0))
         # Lockstep starts once this many subscribers listen on joint_states and ground_truth
         # (a recorder started first then keeps the very first sample).
@@ -97,18 +107,22 @@ class SimulatorNode(Node):
             self.get_logger().fatal(str(e))
             raise
         self.core = SimulatorCore(params, cfg)
+        self.chain = chain  # a control chain answering every sample in this process, or None
+        self._lock = threading.Lock()  # the core: loop thread and executor (commands, services)
         self._started = self.mode == "realtime"
         self._ready_since = None
         self._last_msgs = None  # (clock, joint_states, ground_truth) of the newest sample
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
         self.pub_gt = self.create_publisher(HopState, "ground_truth", qos_stream())
+        self.pub_gt_events = self.create_publisher(HopEvent, "ground_truth/events", qos_events())
         self.pub_par = self.create_publisher(HopperParameters, "robot_parameters", qos_latched())
         lockstep = self.mode == "lockstep"
         self.pub_clock = self.create_publisher(Clock, "/clock", 10) if lockstep else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(
-            ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
-        )
+        if chain is None:
+            self.create_subscription(
+                ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
+            )
         self.create_service(ResetSimulation, "reset", self.on_reset)
         self.create_service(Perturb, "perturb", self.on_perturb)
         self.pub_par.publish(params_to_msg(params))
@@ -116,8 +130,17 @@ class SimulatorNode(Node):
         self.create_timer(1.0, self.publish_diagnostics)
         if lockstep:
             self.create_timer(self.resend, self.on_resend)
-        else:
-            self.create_timer(cfg.period, self.on_realtime_tick)
+        self.loop = None
+        if not lockstep or chain is not None:  # a loop thread: the clock, or free (lockstep)
+            self.loop = PeriodicLoop(
+                cfg.period,
+                self.on_period,
+                paced=not lockstep,
+                priority=priority,
+                cpu=None if cpu < 0 else cpu,
+                ready=lambda: self._started,
+            )
+            self.loop.start()
         self.get_logger().info(
             f"{params.model}-spring simulator, {self.mode}, {1 / cfg.period:.0f} Hz, "
             f"apex {cfg.clearance} m"
@@ -128,13 +151,15 @@ class SimulatorNode(Node):
             return
         core = self.core
         if self.mode == "realtime":
-            core.command(msg.force, msg.mode == ActuatorCommand.MODE_FORCE)
+            enabled = msg.mode == ActuatorCommand.MODE_FORCE
+            with self._lock:
+                core.command_for(msg.force, enabled, core.sample_index(stamp(msg)))
             self._last_cmd_wall = time.monotonic()
         elif msg.source == ActuatorCommand.SOURCE_SAFE:
             core.safe_stop()  # the controller's own timeout: hold zero, step on a real answer
-        elif core.answers_current_sample(stamp_to_float(msg.header.stamp)):
+        elif core.answers_current_sample(stamp(msg)):
             core.command(msg.force, msg.mode == ActuatorCommand.MODE_FORCE)
-            core.step()
+            self.publish_events(core.step())
             self.publish_state()
 
     def on_resend(self):
@@ -148,9 +173,14 @@ class SimulatorNode(Node):
                     self._ready_since = time.monotonic()
                 elif time.monotonic() - self._ready_since > 0.3:
                     self._started = True
-                    self.publish_state()
+                    if self.loop is None:  # a loop thread publishes its own first sample
+                        self.publish_state()
             return
-        if time.monotonic() - self._last_pub_wall > self.resend and self._last_msgs:
+        if (
+            self.loop is None
+            and time.monotonic() - self._last_pub_wall > self.resend
+            and (self._last_msgs)
+        ):
             # The very same messages again: a fresh noise draw would change the run.
             self.core.counters["resent"] += 1
             for pub, m in zip(
@@ -159,34 +189,62 @@ class SimulatorNode(Node):
                 pub.publish(m)
             self._last_pub_wall = time.monotonic()
 
-    def on_realtime_tick(self):
-        self.core.watchdog(time.monotonic() - self._last_cmd_wall)
-        self.core.step()
-        self.publish_state()
+    def on_period(self):
+        """One period of the loop thread: sample k out, the chain's answer (or the command
+        scheduled for period k) applied, physics over the period."""
+        core = self.core
+        with self._lock:
+            stamp_msg, pos, vel = self.publish_state()
+            if self.chain is None:
+                core.watchdog(time.monotonic() - self._last_cmd_wall)
+            else:
+                cmd = self.chain(stamp_msg, core.t, pos, vel, core.force)
+                if cmd is None:  # the chain has no parameters yet: motor off
+                    core.command(0.0, enabled=False)
+                else:
+                    core.command_for(cmd.force, cmd.enabled, core.k)
+            self.publish_events(core.step())
+
+    def publish_events(self, events):
+        for e in events:
+            if e.kind in ("touchdown", "apex"):
+                self.pub_gt_events.publish(true_event_msg(e, self.core.model))
 
     def publish_state(self):
         core = self.core
-        stamp = time_msg(core.t)
-        clock = Clock(clock=stamp)
+        stamp_msg = time_msg(core.t)
+        clock = Clock(clock=stamp_msg)
         if self.pub_clock is not None:
             self.pub_clock.publish(clock)
         pos, vel = core.measure()
-        js = joint_state_msg(stamp, pos, vel, core.force)
-        gt = truth_msg(core.truth(), stamp)
+        js = joint_state_msg(stamp_msg, pos, vel, core.force)
+        gt = truth_msg(core.truth(), stamp_msg)
         self.pub_js.publish(js)
         self.pub_gt.publish(gt)
         self._last_msgs = (clock, js, gt) if self.pub_clock is not None else None
         self._last_pub_wall = time.monotonic()
+        return stamp_msg, pos, vel
+
+    @property
+    def measured_subset(self) -> tuple:
+        """(positions, velocities) measured of (z_b, y, delta)."""
+        return self.core.sensors.measured_pos, self.core.sensors.measured_vel
+
+    def leave_safe(self):
+        """Stop the loop thread before the node goes (its publishers with it)."""
+        if self.loop is not None:
+            self.loop.stop()
 
     def on_reset(self, req, resp):
         try:
             params = load_params(req.parameter_file) if req.parameter_file else self.core.params
             h = self.core.cfg.clearance if math.isnan(req.apex_clearance) else req.apex_clearance
-            self.core.load(params, h)
+            with self._lock:
+                self.core.load(params, h)
             if req.parameter_file:
                 self.pub_par.publish(params_to_msg(params))
             resp.success, resp.message = True, f"reset to a {h:.3f} m apex"
-            if self._started:
+            if self._started and self.loop is None:
                 self.publish_state()
         except ParameterError as e:
             resp.success, resp.message = False, str(e)
@@ -211,8 +269,15 @@ class SimulatorNode(Node):
             "domain": Domain(self.core.sim.domain).label,
             "thermal_theta": f"{self.core.limits.thermal.theta:.4f}",
         }
+        if self.loop is not None:
+            values.update(self.loop.summary())
+            values["loop"] = "chained" if self.chain is not None else "topics"
         msg = f"{bad} bad commands" if bad else "ok"
         publish_status(self, self.pub_diag, "simulator", level, msg, values)
+
+
+def stamp(msg) -> float:
+    return stamp_to_float(msg.header.stamp)
 
 
 def main(args=None):

@@ -63,7 +63,7 @@ def test_requested_perturbation_acts_at_the_next_apex_only():
     for _ in range(3000):  # a zero-force hop: fall, stance, rise to the apex
         for sim in (c, ref):
             sim.command(-5.0)  # hold the mover on its stop
-        apexes += c.step()
+        apexes += sum(e.kind == "apex" for e in c.step())
         ref.step()
         if apexes:
             break
@@ -88,3 +88,19 @@ def test_reset_rejects_an_apex_outside_its_range():
         c.load(P, 2.0)
     c.load(P, 0.1)
     assert c.truth().foot_height == pytest.approx(0.1) and c.k == 0
+
+
+def test_real_time_command_acts_at_its_period_and_late_ones_are_counted():
+    c = core(actuation_delay_periods=2)
+    c.command_for(-20.0, True, sample=0)  # for the period starting at sample 2
+    c.step()  # period 0: nothing scheduled, zero force
+    assert c.force == 0.0
+    c.step()  # period 1
+    assert c.force == 0.0
+    c.step()  # period 2: the command acts
+    assert c.force == -20.0 and c.k == 3
+    c.command_for(-30.0, True, sample=0)  # for period 2: already over
+    assert c.counters["cmd_late"] == 1
+    c.step()  # period 3: no answer came for it, the previous holds
+    assert c.force == -20.0 and c.counters["cmd_missing"] == 1
+    assert c.sample_index(c.t + 1e-6) == c.k
