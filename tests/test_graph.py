@@ -69,7 +69,8 @@ def test_double_spring_holds_0_3_m_and_is_stable(ros_env, traj_dir, tmp_path):
 
 def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
     open_loop = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14")
-    errors = [abs(h - 0.3) for _hop, h in true_apexes(open_loop, after=5)]
+    # A hop without a true apex (the robot never left the ground) counts as a failed hop.
+    errors = [abs(h - 0.3) if h is not None else 1.0 for _hop, h in true_apexes(open_loop, 5)]
     fails = max(errors) > 0.05 or open_loop["poincare"]["max_modulus"] >= 1.0
     assert fails, errors
     pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14", "--pd")

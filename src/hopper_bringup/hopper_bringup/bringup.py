@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import sys
 import time
 from pathlib import Path
@@ -152,11 +153,14 @@ def options(a) -> GraphOptions:
         # before it steps; a board, or a loop over DDS, gets two periods.
         chained_sim = not hardware and a.loop == "chained"
         a.actuation_periods = 2 if realtime and not chained_sim else 0
-    truth_log = None
+    truth_log = board_summary = None
     if hardware and not a.board_host:
         truth_log = Path(a.json or "out/bringup.json").with_suffix(".emulator.jsonl")
         truth_log.parent.mkdir(parents=True, exist_ok=True)
         truth_log.unlink(missing_ok=True)
+        if "--summary" not in a.emulator_args:
+            board_summary = truth_log.with_suffix(".summary.json")
+            board_summary.unlink(missing_ok=True)
     return GraphOptions(
         model=a.model,
         params=a.params,
@@ -169,6 +173,7 @@ def options(a) -> GraphOptions:
         bridge_port=a.bridge_port,
         emulator_args=a.emulator_args.split(),
         truth_log=truth_log,
+        board_summary=board_summary,
         pd=a.pd,
         kp=a.kp,
         kd=a.kd,
@@ -195,6 +200,7 @@ def main(argv=None) -> int:
     for c in {a.clearance, *switches.values()}:  # before the graph: no node optimizes
         ensure_trajectory(a.trajectory_dir, model, c, lambda s: print(f"bringup: {s}"))
     specs = build_graph(o)
+    t_run = time.monotonic()
     # The watcher subscribes before any node starts: the simulator does not wait for it, and in
     # lockstep the first apex can come within a second of the start.
     rclpy.init()
@@ -226,8 +232,16 @@ def main(argv=None) -> int:
         for line in o.truth_log.read_text().splitlines():
             apex = json.loads(line)
             w.eval.true_apex[apex["hop"]] = apex["clearance"]
+    board = {}
+    if o.board_summary is not None and o.board_summary.exists():
+        board = json.loads(o.board_summary.read_text())
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    sup.cpu_share["bringup"] = round(
+        (usage.ru_utime + usage.ru_stime) / (time.monotonic() - t_run), 3
+    )
     summary = {
         "hops": w.eval.hops(),
+        "board": board,
         "estimator": w.eval.estimator_accuracy(),
         "target": w.eval.target_held(tolerance=a.apex_tolerance),
         "poincare": w.report,
@@ -243,6 +257,7 @@ def main(argv=None) -> int:
         "wall_s": wall,
         "exit_codes": codes,
         "forced_exits": sup.forced(),
+        "cpu_share": sup.cpu_share,
         "ok": ok and not sup.failed(),
     }
     print_summary(summary)

@@ -76,6 +76,7 @@ class GraphOptions:
     bridge_port: int = 27001
     emulator_args: list[str] = field(default_factory=list)
     truth_log: Path | None = None  # the emulator's true apexes
+    board_summary: Path | None = None  # the emulator's counters at its end (JSON)
     pd: bool = False
     kp: float = 1000.0
     kd: float = 60.0
@@ -111,6 +112,7 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             *("--bridge-port", str(o.bridge_port), "--clearance", str(o.initial_clearance)),
             *("--seed", str(o.seed), "--period", str(o.control_period), "--hold-until-enabled"),
             *(["--truth-log", str(o.truth_log)] if o.truth_log else []),
+            *(["--summary", str(o.board_summary)] if o.board_summary else []),
             *(["--params", str(o.params)] if o.params else []),
             # The emulated board above the robot's host: a late board looks like a late robot.
             *(["--rt-priority", str(min(99, o.rt_priority + 10))] if o.rt_priority else []),
@@ -143,9 +145,9 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "control_period": o.control_period,
             "actuation_delay_periods": o.actuation_periods,
             "rt_priority": o.rt_priority,
-            # Listeners the lockstep start waits for: joint_states the estimator and the
-            # recorder, ground_truth the recorder and the bringup's evaluation.
-            "min_subscribers": 1 + int(bool(o.record)),
+            # Listeners the lockstep start waits for: joint_states the estimator (unless the
+            # chain calls it) and the recorder, ground_truth the recorder and the evaluation.
+            "min_subscribers": int(o.loop != "chained") + int(bool(o.record)),
             "min_truth_subscribers": int(bool(o.record)) + o.truth_listeners,
         }
     if o.params:

@@ -8,10 +8,12 @@ the nodes stopped publishing (its bag then holds everything they sent).
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 from lifecycle_msgs.msg import Transition
@@ -37,6 +39,8 @@ class Supervisor:
         self.procs: dict[str, subprocess.Popen] = {}
         self.codes: dict[str, int | str] = {}
         self.recorder_output = ""
+        self.started_at: dict[str, float] = {}
+        self.cpu_share: dict[str, float] = {}  # CPU time / wall time of each process
 
     def start(self):
         for s in self.specs:
@@ -44,6 +48,7 @@ class Supervisor:
             out = subprocess.PIPE if recorder else None
             p = subprocess.Popen(s.command(), env=self.env, stdout=out, text=recorder)
             self.procs[s.role] = p
+            self.started_at[s.role] = time.monotonic()
             if recorder:  # wait for its subscriptions: the first messages are then kept
                 line = p.stdout.readline()
                 if not line.startswith("record: writing"):
@@ -79,7 +84,19 @@ class Supervisor:
     def dead(self) -> dict[str, int]:
         return {r: p.returncode for r, p in self.procs.items() if p.poll() is not None}
 
+    def measure_cpu(self):
+        """CPU share of each running process so far (user + system time over wall time)."""
+        tick = os.sysconf("SC_CLK_TCK")
+        for r, p in self.procs.items():
+            try:
+                fields = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            cpu = (int(fields[11]) + int(fields[12])) / tick
+            self.cpu_share[r] = round(cpu / max(time.monotonic() - self.started_at[r], 1e-9), 3)
+
     def stop(self) -> dict[str, int | str]:
+        self.measure_cpu()
         for s in self.specs:
             if s.lifecycle and self.procs[s.role].poll() is None:
                 self.change_state(s, Transition.TRANSITION_DEACTIVATE)  # motor off

@@ -79,3 +79,20 @@ def test_sample_estimator_answers_resends_bridges_gaps_and_restarts():
     se.update(1 * PERIOD, sim.x[:3], nan3, float("nan"))  # time went back: a new filter
     assert se.counts["restarts"] == 1
     assert se.est.domain == Domain.FLIGHT_LOCKED
+
+
+def test_touchdown_is_predicted_in_flight_to_a_fraction_of_a_period():
+    rows = run("full", seconds=1.2)
+    true_td = [i for i in range(1, len(rows)) if rows[i][2] > rows[i - 1][2]]
+    assert true_td
+    for i_td in true_td:
+        t_td_true = None
+        for i in range(i_td - 6, i_td):  # the periods before the true touchdown
+            ttd = rows[i][3].time_to_touchdown
+            assert np.isfinite(ttd), (i, i_td)
+            predicted = (i + 1) * PERIOD + ttd  # the sample's time + the prediction
+            if t_td_true is None:
+                t_td_true = predicted
+            assert abs(predicted - t_td_true) < 0.05 * PERIOD  # a steady prediction
+        assert (i_td) * PERIOD <= t_td_true <= (i_td + 1) * PERIOD + 1e-6
+    assert all(np.isnan(r[3].time_to_touchdown) for r in rows if r[3].domain.stance)
