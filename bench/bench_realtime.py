@@ -55,8 +55,10 @@ def figures(s: dict, first_hop: int = 5) -> dict:
     v = robot.get("values", {})
     periods = int(v.get("periods", 0) or 0)
     board = s.get("board") or {}
+    behind = 0
     if board:  # the board's schedule: late and missing answers over its periods
         unanswered = int(board.get("cmd_late", 0)) + int(board.get("cmd_missing", 0))
+        behind = board.get("cmd_late_board_behind", 0) + board.get("cmd_missing_board_behind", 0)
         sched_periods = int(board.get("periods", 1))
     else:
         unanswered = int(v.get("cmd_late", 0)) + int(v.get("cmd_missing", 0))
@@ -69,11 +71,16 @@ def figures(s: dict, first_hop: int = 5) -> dict:
         "hops": len(true),
         "late_periods_fraction": int(v.get("late_periods", 0) or 0) / max(periods, 1),
         "unanswered_fraction": unanswered / sched_periods,
+        # Unanswered while the emulated board itself was behind its schedule (shared cores).
+        "unanswered_board_behind_fraction": behind / sched_periods,
+        "board_late_fraction": (board.get("late_periods", 0) or 0) / sched_periods,
         "board_latency_p99_ms": board.get("latency_p99_ms"),
         "board_late_periods": board.get("late_periods"),
         "actuation_delay_ms": s.get("actuation_periods", 0) * 1.0,
+        "loop_compute_mean_us": float(v.get("compute_mean_us", "nan")),
         "cpu_share": s.get("cpu_share", {}),
-        "speed_x_realtime": sim_t / s["wall_s"] if s["wall_s"] else float("nan"),
+        # Simulated over wall time (the simulator's stamps; a board's are wall-clock).
+        "speed_x_realtime": sim_t / s["wall_s"] if not board else 1.0,
         "ok": s["ok"],
     }
 
@@ -98,6 +105,10 @@ def median_of(runs: list[dict]) -> dict:
 CONFIGS = {
     "lockstep_sim": ["--mode", "lockstep", "--sensor-set", "positions", "--no-evaluate"],
     "lockstep_hardware": ["--backend", "hardware", "--emulator-args=--lockstep"],
+    "lockstep_hardware_pd": [
+        *("--backend", "hardware", "--emulator-args=--lockstep"),
+        *("--pd", "--kp", "3000", "--kd", "60"),
+    ],
     "realtime_sim_chained": ["--mode", "realtime", "--sensor-set", "positions"],
     "realtime_hardware_open_loop": ["--backend", "hardware"],
     "realtime_hardware_pd": ["--backend", "hardware", "--pd", "--kp", "3000", "--kd", "60"],
@@ -128,14 +139,15 @@ def main():
         print(
             f"{name:<30} apex {m['apex_mean_m']:.4f} m [{m['apex_min_m']:.4f}, "
             f"{m['apex_max_m']:.4f}], late {100 * m['late_periods_fraction']:.2f} %, "
-            f"unanswered {100 * m['unanswered_fraction']:.3f} %, "
+            f"unanswered {100 * m['unanswered_fraction']:.3f} % "
+            f"(+{100 * m['unanswered_board_behind_fraction']:.3f} % board behind), "
             f"x{m['speed_x_realtime']:.2f} real time",
             flush=True,
         )
     for rt, base in (
         ("realtime_sim_chained", "lockstep_sim"),
         ("realtime_hardware_open_loop", "lockstep_hardware"),
-        ("realtime_hardware_pd", "lockstep_hardware"),
+        ("realtime_hardware_pd", "lockstep_hardware_pd"),
         ("realtime_sim_topics", "lockstep_sim"),
     ):
         if rt in results and base in results:

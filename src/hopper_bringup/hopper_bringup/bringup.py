@@ -99,7 +99,8 @@ def parse_args(argv=None):
         "--actuation-periods",
         type=int,
         help="the answer to sample k acts from period k + N, a constant the controller leads "
-        "by (default: 0 in lockstep and for the chained simulator, 2 otherwise)",
+        "by (default: 0 in lockstep and for the chained simulator, 3 for a board with the "
+        "chain, 4 over topics)",
     )
     ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
     ap.add_argument(
@@ -150,9 +151,12 @@ def options(a) -> GraphOptions:
         a.rt_priority = 50 if realtime else 0
     if a.actuation_periods is None:
         # In lockstep every answer acts at once; the chained simulator answers each sample
-        # before it steps; a board, or a loop over DDS, gets two periods.
-        chained_sim = not hardware and a.loop == "chained"
-        a.actuation_periods = 2 if realtime and not chained_sim else 0
+        # before it steps; a board gets three periods, a loop over DDS four (the controller
+        # leads by them, so they cost the open-loop playback nothing; measured here).
+        if not realtime or (not hardware and a.loop == "chained"):
+            a.actuation_periods = 0
+        else:
+            a.actuation_periods = 3 if a.loop == "chained" else 4
     truth_log = board_summary = None
     if hardware and not a.board_host:
         truth_log = Path(a.json or "out/bringup.json").with_suffix(".emulator.jsonl")

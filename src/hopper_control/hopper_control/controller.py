@@ -139,20 +139,23 @@ class PlaybackController:
         if not (math.isfinite(y) and math.isfinite(yd)):
             return Command(0.0, 0.0, 0.0, Source.SAFE)
         c = self.cfg
+        ahead = c.actuation_delay + 0.5 * c.period  # the acting interval's middle
         start = c.actuation_delay - time_to_touchdown  # since the predicted touchdown
         if start + c.period > 0.0:  # (False for NaN)
             if start >= 0.0:
-                return self._at(start + 0.5 * c.period, y, yd)
+                return self._at(start + 0.5 * c.period, y, yd, ahead)
             flight = -start  # [s] of the interval before the touchdown
-            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd)
-            new = self._at(0.5 * (c.period - flight), y, yd)
+            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd, ahead)
+            new = self._at(0.5 * (c.period - flight), y, yd, ahead)
             w = flight / c.period
             ff = w * old.feedforward + (1.0 - w) * new.feedforward
             return Command(self._sat(ff), ff, 0.0, Source.PLAYBACK)
-        return self._at(tau + c.actuation_delay + 0.5 * c.period, y, yd)
+        return self._at(tau + ahead, y, yd, ahead)
 
-    def _at(self, tau: float, y: float, yd: float) -> Command:
-        """The profile's command at ``tau`` [s] since touchdown (hold outside the profile)."""
+    def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
+        """The profile's command at ``tau`` [s] since touchdown (hold outside the profile);
+        PD compares the reference there with the state predicted ``ahead`` [s] of the sample
+        (first order): a delayed loop's feedback then acts on the error it will meet."""
         tr, c = self.traj, self.cfg
         if not math.isfinite(tau) or tau > tr.duration:
             # Before the first touchdown or after the profile: hold the mover (or nothing).
@@ -168,7 +171,7 @@ class PlaybackController:
         if (c.kp or c.kd) and source == Source.PLAYBACK:
             y_ref = _interp(tau, tr.step, tr.y_ref)
             yd_ref = _interp(tau, tr.step, tr.yd_ref)
-            fb = c.kp * (y_ref - y) + c.kd * (yd_ref - yd)
+            fb = c.kp * (y_ref - (y + yd * ahead)) + c.kd * (yd_ref - yd)
             source = Source.FEEDBACK
         f = self._sat(ff + fb)
         return Command(f, ff, fb, source if math.isfinite(ff + fb) else Source.SAFE)

@@ -96,11 +96,17 @@ class Board:
             "cmd_stale": 0,
             "cmd_late": 0,  # arrived after the start of the period it was for
             "cmd_missing": 0,  # enabled periods without the command for them (previous held)
+            # The same two while this emulator itself was behind its schedule (a late board:
+            # its catch-up periods come sooner than their answers could).
+            "cmd_late_board_behind": 0,
+            "cmd_missing_board_behind": 0,
             "watchdog": 0,
             "late_periods": 0,  # the board's own loop sampled late
         }
         self.pending: dict[int, CommandPacket] = {}  # sensor sequence -> command for its period
         self.delayed = False  # the newest command came with a delay (real-time schedule)
+        self._late_seq = -(2**31)  # sequence of the newest period this board started late
+        self._delay = 0  # the newest command's delay [periods]
         self.applied: list[int] = []  # every setpoint applied [mA] (tests check the limits)
         self.apexes: list[dict] = []
         self.truth_log = None  # an open text file: true apexes as JSON lines
@@ -135,9 +141,9 @@ class Board:
             if now is not None and sent is not None:
                 self.latencies.append(now - sent)
             if pkt.delay:
-                self.delayed = True
+                self.delayed, self._delay = True, pkt.delay
                 if not seq_newer(pkt.target, self.seq):  # its period has begun
-                    self.counters["cmd_late"] += 1
+                    self.counters["cmd_late_board_behind" if self.behind else "cmd_late"] += 1
                     return False
                 self.pending[pkt.target] = pkt
                 return True
@@ -152,6 +158,11 @@ class Board:
         self.counters["cmd_applied"] += 1
         self.applied.append(self.current_ma)
 
+    @property
+    def behind(self) -> bool:
+        """This board started one of the last (delay + 1) periods late."""
+        return (self.seq - self._late_seq) % 2**32 <= self._delay + 1
+
     def _begin_period(self):
         """The next period starts: apply the command scheduled for it, if it came."""
         self.seq = (self.seq + 1) % 2**32
@@ -159,7 +170,7 @@ class Board:
         if pkt is not None:
             self._apply(pkt)
         elif self.delayed and self.enabled:
-            self.counters["cmd_missing"] += 1
+            self.counters["cmd_missing_board_behind" if self.behind else "cmd_missing"] += 1
         if self.pending:  # anything for a period already gone (cannot happen, but bounded)
             for k in [k for k in self.pending if not seq_newer(k, self.seq)]:
                 del self.pending[k]
@@ -197,6 +208,7 @@ class Board:
         if late:
             flags |= F_LATE
             self.counters["late_periods"] += 1
+            self._late_seq = self.seq
         if dropout is not None:
             flags &= ~(F_BODY_OK, F_MOVER_OK, F_SPRING_OK)[dropout]
         if self.enabled:
