@@ -12,7 +12,7 @@ source scripts/env.sh
 export MPLBACKEND=Agg
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$((100 + $$ % 100))}"
 out="${OUT:-out/run}"
-install/hopper_control/lib/hopper_planning/reproduce --out "$out/reproduce"
+install/hopper_planning/lib/hopper_planning/reproduce --out "$out/reproduce"
 install/hopper_bringup/lib/hopper_bringup/bringup --model double --clearance 0.3 --hops 20 \
   --mode lockstep --trajectory-dir "$out/reproduce/trajectories" --json "$out/bringup.json"
 echo "report: $out/reproduce/report.md   summary: $out/bringup.json"

@@ -40,3 +40,20 @@ def test_executables_install_into_lib_package(name):
     lib = ROOT / "install" / name / "lib" / name
     for exe in lib.iterdir() if lib.exists() else []:
         assert os.access(exe, os.X_OK), exe
+
+
+def test_every_executable_path_in_the_docs_and_scripts_exists():
+    """The README, the docs and the scripts name executables by their installed path."""
+    import re
+
+    texts = [ROOT / "README.md", *(ROOT / "docs").glob("*.md"), *(ROOT / "scripts").glob("*.sh")]
+    pattern = re.compile(r"install/(hopper_\w+)/lib/(hopper_\w+)/(\w+)")
+    seen = set()
+    for path in texts:
+        for m in pattern.finditer(path.read_text()):
+            pkg, lib, exe = m.groups()
+            assert pkg == lib, f"{path.name}: {m.group(0)} (package and lib folder differ)"
+            seen.add(m.group(0))
+    assert seen
+    missing = [p for p in sorted(seen) if not (ROOT / p).exists()]
+    assert not missing, missing
