@@ -102,7 +102,9 @@ class BridgeCore:
         self.last_flags = 0
         self.latency_samples: list[float] = []  # command send -> echoed by the board [s]
         self._sent_at: dict[int, float] = {}
-        self._seq_of_stamp: dict[int, int] = {}  # published stamp [us] -> sensor sequence
+        # Published stamp [10 us] -> sensor sequence (10 us: a stamp that went through a
+        # message and back may differ in its last microsecond; samples are a period apart).
+        self._seq_of_stamp: dict[int, int] = {}
         self._answers = 0  # sensor sequence the command being framed answers
 
     # -- receive ---------------------------------------------------------------------------
@@ -156,7 +158,7 @@ class BridgeCore:
         if pkt.flags & F_LATE:
             c["board_late"] += 1
         stamp = board + self._offset
-        self._seq_of_stamp[round(stamp * 1e6)] = pkt.seq
+        self._seq_of_stamp[round(stamp * 1e5)] = pkt.seq
         if len(self._seq_of_stamp) > 512:
             for k in list(self._seq_of_stamp)[:256]:
                 del self._seq_of_stamp[k]
@@ -179,7 +181,10 @@ class BridgeCore:
         c = self.counters
         self._answers = self._rx_seq or 0
         if answers is not None:
-            seq = self._seq_of_stamp.get(round(answers * 1e6))
+            k = round(answers * 1e5)
+            seq = self._seq_of_stamp.get(k)
+            if seq is None:  # a stamp on the edge of its 10 us bin
+                seq = self._seq_of_stamp.get(k - 1, self._seq_of_stamp.get(k + 1))
             if seq is None:
                 c["cmd_unmatched"] += 1  # not a sample we published: the newest one
             else:

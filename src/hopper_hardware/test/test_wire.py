@@ -337,6 +337,8 @@ def test_command_names_the_sample_it_answers_and_the_delay():
     core.receive(sensor(3), PEER, 0.003)
     pkt = decode(core.command(10.0, 0.0031, answers=s2.stamp))
     assert pkt.sensor_echo == 2 and pkt.delay == 2 and pkt.target == 4
+    again = decode(core.command(10.0, 0.0031, answers=s2.stamp + 8e-7))  # via a message
+    assert again.sensor_echo == 2 and core.counters["cmd_unmatched"] == 0
     newest = decode(core.command(10.0, 0.0032))  # no stamp: the newest sample
     assert newest.sensor_echo == 3
     unknown = decode(core.command(10.0, 0.0033, answers=123.0))
