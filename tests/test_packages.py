@@ -51,7 +51,7 @@ def test_every_executable_path_in_the_docs_and_scripts_exists():
     seen = set()
     for path in texts:
         for m in pattern.finditer(path.read_text()):
-            pkg, lib, exe = m.groups()
+            pkg, lib, _exe = m.groups()
             assert pkg == lib, f"{path.name}: {m.group(0)} (package and lib folder differ)"
             seen.add(m.group(0))
     assert seen
