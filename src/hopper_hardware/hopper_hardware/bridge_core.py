@@ -105,7 +105,6 @@ class BridgeCore:
         # Published stamp [10 us] -> sensor sequence (10 us: a stamp that went through a
         # message and back may differ in its last microsecond; samples are a period apart).
         self._seq_of_stamp: dict[int, int] = {}
-        self._answers = 0  # sensor sequence the command being framed answers
 
     # -- receive ---------------------------------------------------------------------------
     def receive(self, data: bytes, addr, now: float) -> Sample | None:
@@ -179,7 +178,7 @@ class BridgeCore:
         ``answers``: the stamp [s] of the sample it answers (the board applies it
         ``actuation_delay_periods`` after that sample); None: the newest sample."""
         c = self.counters
-        self._answers = self._rx_seq or 0
+        echo = self._rx_seq or 0  # the sample it answers
         if answers is not None:
             k = round(answers * 1e5)
             seq = self._seq_of_stamp.get(k)
@@ -188,7 +187,7 @@ class BridgeCore:
             if seq is None:
                 c["cmd_unmatched"] += 1  # not a sample we published: the newest one
             else:
-                self._answers = seq
+                echo = seq
         c["commands"] += 1
         self.limits.advance(now)
         f = self.limits.limited(force)
@@ -199,10 +198,10 @@ class BridgeCore:
         self._last_cmd = now
         if not self.active:
             c["cmd_ignored_inactive"] += 1
-            return self._frame(0, now, safe=safe)
+            return self._frame(0, now, safe=safe, echo=echo)
         if not self.link_ok:
             return self._frame(0, now, safe=True)
-        return self._frame(self.cal.current_ma_of(f), now, safe=safe)
+        return self._frame(self.cal.current_ma_of(f), now, safe=safe, echo=echo)
 
     def tick(self, now: float) -> bytes | None:
         """Called often (every few ms): link and command watchdogs; a frame to send or None."""
@@ -227,12 +226,15 @@ class BridgeCore:
     def enabled(self) -> bool:
         return self.active and self.link_ok
 
-    def _frame(self, current_ma: int, now: float, safe: bool = False) -> bytes:
+    def _frame(self, current_ma: int, now: float, safe: bool = False, echo=None) -> bytes:
+        """A command frame; ``echo``: the sample it answers (None: the newest), applied
+        ``actuation_delay_periods`` after it unless ``safe`` (at once)."""
         self.limits.hold(self.cal.force_of(current_ma), now)  # the winding heats with what is sent
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
         flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)
-        echo = (self._rx_seq or 0) if safe else self._answers
+        if safe or echo is None:
+            echo = self._rx_seq or 0
         delay = 0 if safe else self.cfg.actuation_delay_periods
         pkt = CommandPacket(self._tx_seq, int(now * 1e6), current_ma, flags, echo, delay)
         frame = encode_command(pkt, self.cal.limit_ma)
