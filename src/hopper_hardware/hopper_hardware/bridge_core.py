@@ -142,7 +142,10 @@ class BridgeCore:
         self._last_rx = now
         # The smallest (arrival - board stamp) is the fixed clock offset plus the least delay:
         # stamps mapped with it carry the board's timing, not the network jitter.
-        if self._offset is None or now - board < self._offset:
+        # Learned while inactive only: while the motor is driven the mapping stays fixed, so
+        # consecutive samples keep the board's exact spacing (a mapping that moved while active
+        # would shift or compress the time since touchdown the controller plays against).
+        if self._offset is None or (not self.active and now - board < self._offset):
             self._offset = now - board
         ok = pkt.flags & F_BODY_OK and pkt.flags & F_MOVER_OK
         if not ok or (self.cfg.spring_sensor and not pkt.flags & F_SPRING_OK):

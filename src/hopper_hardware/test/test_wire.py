@@ -382,3 +382,15 @@ def test_board_drops_and_counts_a_late_command_and_holds_the_previous():
     board.step()
     board.sensor_frame(0)
     assert board.current_ma == 2000
+
+
+def test_clock_mapping_is_fixed_while_active():
+    core = BridgeCore(P, BridgeConfig(link_timeout=1e9, watchdog_timeout=1e9))
+    core.receive(sensor(1, stamp_us=1000), PEER, 10.0030)  # learned: 3 ms of delay
+    core.receive(sensor(2, stamp_us=2000), PEER, 10.0021)  # less delay: learned again
+    core.active = True
+    stamps = [
+        core.receive(sensor(k, stamp_us=1000 * k), PEER, 10.0 + 0.001 * k + d).stamp
+        for k, d in ((3, 0.0004), (4, 0.0002), (5, 0.0009))  # still less delay: kept
+    ]
+    assert np.diff(stamps) == pytest.approx([0.001, 0.001], abs=1e-12)  # the board's spacing
