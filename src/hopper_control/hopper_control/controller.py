@@ -85,12 +85,15 @@ class PlaybackController:
         self._set_actuated_end()
 
     def _set_actuated_end(self):
-        """Time since touchdown where the actuated stance part of the profile ends."""
+        """Time since touchdown where the actuated stance part of the profile ends, and
+        whether the mover is locked in the flight before touchdown."""
         if self.traj is None:
             self.actuated_end = 0.0
+            self.locked_before_touchdown = False
             return
         hop = self.traj.hop
         k = hop.touchdown_phase
+        self.locked_before_touchdown = hop.phases[k - 1].domain.locked
         t = 0.0
         for p in hop.phases[k:]:
             if not p.actuated:
@@ -128,9 +131,14 @@ class PlaybackController:
         The command acts over [actuation_delay, actuation_delay + period] from the sample; its
         value is the profile at the middle of that interval (the held value is then the
         interval's mean). When the predicted touchdown falls in or before that interval, the
-        profile restarts there: the interval's flight part keeps the old profile (the hold),
-        its stance part gets the new hop's, weighted by their lengths, so the touchdown
-        period of a sampled loop, with or without delay, plays the optimum.
+        profile restarts there. If the mover is locked in the flight before touchdown, the
+        whole interval gets the new hop's force at the middle of its stance part: a locked
+        mover's force only changes the hardstop force, so the flight part needs no hold, and a
+        hold left on into the stance keeps the mover locked and costs about 2 mm of a 0.3 m
+        hop (by an amount that depends on where the touchdown falls in the period). With a
+        free mover the flight part keeps the old profile and the stance part gets the new
+        hop's, weighted by their lengths. The touchdown period of a sampled loop, with or
+        without delay, then plays the optimum.
         """
         if now is not None:
             self._last_state, self.stopped = now, False
@@ -145,8 +153,10 @@ class PlaybackController:
             if start >= 0.0:
                 return self._at(start + 0.5 * c.period, y, yd, ahead)
             flight = -start  # [s] of the interval before the touchdown
-            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd, ahead)
             new = self._at(0.5 * (c.period - flight), y, yd, ahead)
+            if self.locked_before_touchdown:
+                return new
+            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd, ahead)
             w = flight / c.period
             ff = w * old.feedforward + (1.0 - w) * new.feedforward
             return Command(self._sat(ff), ff, 0.0, Source.PLAYBACK)

@@ -135,10 +135,15 @@ def test_a_new_target_plays_from_the_next_apex():
 def test_predicted_touchdown_splits_the_period_it_falls_in():
     c = ctl(period=1e-3, actuation_delay=2e-3)
     tau_old = 0.2  # late in the previous hop's flight: the hold
-    # The touchdown is predicted 2.4 ms ahead: the command (acting over [2, 3] ms from now)
-    # is 40 % hold, 60 % the new hop's profile at the middle of its 0.6 ms of stance.
-    cmd = c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3)
+    # The touchdown is predicted 2.4 ms ahead: the command acts over [2, 3] ms from now. With
+    # the mover locked before touchdown the hold is not needed there: the whole interval gets
+    # the new hop's profile at the middle of its 0.6 ms of stance.
     new = np.interp(0.3e-3, c.traj.tau, c.traj.u)
+    assert c.locked_before_touchdown
+    assert c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3).force == pytest.approx(new)
+    # With a free mover in flight the flight part keeps the old profile: 40 % hold, 60 % new.
+    c.locked_before_touchdown = False
+    cmd = c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3)
     assert cmd.force == pytest.approx(0.4 * -50.0 + 0.6 * new)
     # Predicted before the acting interval: the whole interval is the new hop's.
     cmd = c.command(tau_old, 0.0, 0.0, time_to_touchdown=1.0e-3)
