@@ -164,8 +164,12 @@ class PlaybackController:
 
     def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
         """The profile's command at ``tau`` [s] since touchdown (hold outside the profile);
-        PD compares the reference there with the state predicted ``ahead`` [s] of the sample
-        (first order): a delayed loop's feedback then acts on the error it will meet."""
+        ``ahead`` [s] separates the sample from ``tau``. PD acts on the tracking error at the
+        sample extrapolated ``ahead`` (first order): a delayed loop's feedback then acts on the
+        error it will meet, and a loop that tracks exactly gets no feedback (comparing the
+        sampled velocity with the reference ``ahead`` of it would leave a bias of the
+        reference's acceleration times ``ahead``, which moved the single-spring hop's apex by
+        centimetres)."""
         tr, c = self.traj, self.cfg
         if not math.isfinite(tau) or tau > tr.duration:
             # Before the first touchdown or after the profile: hold the mover (or nothing).
@@ -179,9 +183,9 @@ class PlaybackController:
             source = Source.LOCK_PULSE
         fb = 0.0
         if (c.kp or c.kd) and source == Source.PLAYBACK:
-            y_ref = _interp(tau, tr.step, tr.y_ref)
-            yd_ref = _interp(tau, tr.step, tr.yd_ref)
-            fb = c.kp * (y_ref - (y + yd * ahead)) + c.kd * (yd_ref - yd)
+            e = _interp(tau - ahead, tr.step, tr.y_ref) - y
+            ed = _interp(tau - ahead, tr.step, tr.yd_ref) - yd
+            fb = c.kp * (e + ed * ahead) + c.kd * ed
             source = Source.FEEDBACK
         f = self._sat(ff + fb)
         return Command(f, ff, fb, source if math.isfinite(ff + fb) else Source.SAFE)

@@ -74,9 +74,11 @@ def test_pd_on_y_pushes_toward_the_reference():
     assert low.feedback == pytest.approx(1000.0 * 0.001 + 60.0 * yd_ref)
     # With a delay the error is taken where the mover will be when the command acts.
     d = ctl(kp=1000.0, kd=0.0, period=0.0, actuation_delay=0.002)
-    y_ref2 = float(np.interp(tau + 0.002, d.traj.tau, d.traj.y_ref))
-    moving = d.command(tau, y_ref2, 0.5)  # at the reference now, 1 mm beyond it in 2 ms
+    moving = d.command(tau, y_ref, yd_ref + 0.5)  # on the reference, 1 mm beyond it in 2 ms
     assert moving.feedback == pytest.approx(-1000.0 * 0.5 * 0.002)
+    # Tracking the reference exactly gets no feedback, with or without delay.
+    assert d.command(tau, y_ref, yd_ref).feedback == pytest.approx(0.0, abs=1e-9)
+    assert c.command(tau, y_ref, yd_ref).feedback == pytest.approx(0.0, abs=1e-9)
     assert low.force == pytest.approx(low.feedforward + low.feedback)
 
 

@@ -1,9 +1,11 @@
 # Single-spring moving-mass hopper (the predecessor design: only the series spring below the body;
-# the motor holds the mover off its hardstop). Same robot otherwise. SI units (REP-103). Every field of hopper_description.parameters.PARAMETER_TABLE is
-# required; the loader rejects unknown fields, NaN and out-of-range values.
+# the motor holds the mover off its hardstop). SI units (REP-103). Every field of
+# hopper_description.parameters.PARAMETER_TABLE is required; the loader rejects unknown fields,
+# NaN and out-of-range values.
 #
-# The paper gives no parameter values. These are chosen to be physically plausible for the
-# robot it describes and to reproduce the shape of its Table I (see the README, "Parameters").
+# The paper re-ran this robot "using parameters consistent with the robot to be used in
+# experiment, but with the absence of the second spring and its resulting damping on the motion
+# of the mover" (Sec. III): the double-spring set with k_p = 0 and c_p = 0, nothing else changed.
 model: single
 
 # Masses. Total 2.94 kg. The mover carries the forcer (1.5 kg for the S250Q class motor) plus the
@@ -15,16 +17,14 @@ m_mover: 1.85    # kg, forcer 1.5 kg + electronics and battery
 m_foot: 0.185    # kg, lower spring clamp and foot pad
 g: 9.81          # m/s^2
 
-# Springs: the paper found the best cycle "with the stiffness constants of the two springs
-# being close together"; k_p is 9 % above k_s. The stance of the series spring with the whole
-# robot on it lasts pi*sqrt(2.75 kg / 7400 N/m) ~ 60 ms, the actuated phase length of the paper.
+# Springs: only the series spring; the parallel spring and its damping are absent.
 k_p: 0.0         # N/m, no parallel spring: the motor alone moves the mover
 k_s: 7400.0      # N/m, series (lower) spring
 
 # Damping, as identified from zero-current drop tests (paper Sec. IV-A); small: a drop from
 # 0.3 m loses about a quarter of its energy per bounce, mostly in the foot impact.
 c_b: 1.5         # N s/m, linear bearings of the body on its rails
-c_p: 4.9         # N s/m, mover bearing and forcer eddy currents (kept: no separate value known)
+c_p: 0.0         # N s/m, absent with the parallel spring (paper Sec. III)
 c_s: 5.6         # N s/m, series spring hysteresis
 
 # Geometry: 52 cm tall robot; the body reference is the clamp of the lower spring.

@@ -128,3 +128,11 @@ def test_params_command(tmp_path, capsys):
     bad = _write(tmp_path, {**_base(), "m_foot": float("nan")})
     assert main(["check", str(bad)]) == 2
     assert "m_foot" in capsys.readouterr().err
+
+
+def test_single_spring_set_is_the_double_without_the_parallel_spring_and_its_damping():
+    """Paper Sec. III: the single-spring robot is the experiment's robot "with the absence of
+    the second spring and its resulting damping on the motion of the mover"."""
+    single, double = default_params("single"), default_params("double")
+    assert single.k_p == 0.0 and single.c_p == 0.0
+    assert single.as_dict() == {**double.as_dict(), "model": "single", "k_p": 0.0, "c_p": 0.0}
