@@ -132,13 +132,13 @@ class PlaybackController:
         value is the profile at the middle of that interval (the held value is then the
         interval's mean). When the predicted touchdown falls in or before that interval, the
         profile restarts there. If the mover is locked in the flight before touchdown, the
-        whole interval gets the new hop's force at the middle of its stance part: a locked
-        mover's force only changes the hardstop force, so the flight part needs no hold, and a
-        hold left on into the stance keeps the mover locked and costs about 2 mm of a 0.3 m
-        hop (by an amount that depends on where the touchdown falls in the period). With a
-        free mover the flight part keeps the old profile and the stance part gets the new
-        hop's, weighted by their lengths. The touchdown period of a sampled loop, with or
-        without delay, then plays the optimum.
+        interval carries the impulse of its stance part: the new hop's force at the middle of
+        that part, times the part's share of the interval. A locked mover's force only changes
+        the hardstop force, so the flight part needs no hold; a hold left on into the stance
+        keeps the mover locked (about 0.5 mm of a 0.3 m hop, by an amount that depends on where
+        the touchdown falls in the period), and the full stance force unlocks the mover early
+        in flight. With a free mover the flight part keeps the old profile and the stance part
+        gets the new hop's, weighted by their lengths.
         """
         if now is not None:
             self._last_state, self.stopped = now, False
@@ -155,7 +155,8 @@ class PlaybackController:
             flight = -start  # [s] of the interval before the touchdown
             new = self._at(0.5 * (c.period - flight), y, yd, ahead)
             if self.locked_before_touchdown:
-                return new
+                ff = (1.0 - flight / c.period) * new.feedforward
+                return Command(self._sat(ff + new.feedback), ff, new.feedback, new.source)
             old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd, ahead)
             w = flight / c.period
             ff = w * old.feedforward + (1.0 - w) * new.feedforward

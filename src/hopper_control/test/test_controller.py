@@ -138,11 +138,12 @@ def test_predicted_touchdown_splits_the_period_it_falls_in():
     c = ctl(period=1e-3, actuation_delay=2e-3)
     tau_old = 0.2  # late in the previous hop's flight: the hold
     # The touchdown is predicted 2.4 ms ahead: the command acts over [2, 3] ms from now. With
-    # the mover locked before touchdown the hold is not needed there: the whole interval gets
-    # the new hop's profile at the middle of its 0.6 ms of stance.
+    # the mover locked before touchdown the hold is not needed there: the interval carries the
+    # impulse of its 0.6 ms of stance (the new hop's profile at its middle, times 0.6).
     new = np.interp(0.3e-3, c.traj.tau, c.traj.u)
     assert c.locked_before_touchdown
-    assert c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3).force == pytest.approx(new)
+    cmd = c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3)
+    assert cmd.force == pytest.approx(0.6 * new) and cmd.source == Source.PLAYBACK
     # With a free mover in flight the flight part keeps the old profile: 40 % hold, 60 % new.
     c.locked_before_touchdown = False
     cmd = c.command(tau_old, 0.0, 0.0, time_to_touchdown=2.4e-3)
