@@ -172,10 +172,12 @@ class PlaybackController:
         reference's acceleration times ``ahead``, which moved the single-spring hop's apex by
         centimetres)."""
         tr, c = self.traj, self.cfg
-        if not math.isfinite(tau) or tau > tr.duration:
-            # Before the first touchdown or after the profile: hold the mover (or nothing).
+        if not math.isfinite(tau):  # before the first touchdown: hold the mover (or nothing)
             hold = tr.hold_force
             return Command(self._sat(hold), hold, 0.0, Source.HOLD if hold else Source.NONE)
+        if tau > tr.duration:  # a late touchdown: the profile's last force holds
+            ff = float(tr.u[-1])
+            return Command(self._sat(ff), ff, 0.0, Source.HOLD if ff else Source.NONE)
         ff = _interp(tau, tr.step, tr.u)
         source = Source.PLAYBACK
         end = self.actuated_end

@@ -99,12 +99,13 @@ class OptimalHop:
             t0 += p.duration
         return np.concatenate(ts), np.concatenate(xs), np.concatenate(us), np.concatenate(ds)
 
-    def playback_profile(self, model: HopperModel, step: float = 2.5e-4, hold: float = 0.0):
+    def playback_profile(self, model: HopperModel, step: float = 2.5e-4, hold: float | None = None):
         """The force and reference against time since touchdown, on a uniform grid.
 
         Covers touchdown -> apex -> next touchdown (right-continuous at phase boundaries).
-        Unactuated locked flight phases carry ``hold`` (a pull that keeps the mover on its
-        stop: in a locked domain the motor force changes no motion, only the hardstop force).
+        Unactuated locked flight phases carry a pull that keeps the mover on its stop (in a
+        locked domain the motor force changes no motion, only the hardstop force): ``hold``
+        [N] throughout, or by default :meth:`least_pull` along the phase.
         Returns (tau, u, y, yd, tau_apex).
         """
         k = self.touchdown_phase
@@ -117,7 +118,7 @@ class OptimalHop:
             p = self.phases[i]
             t, x, u = dense[i]
             if not p.actuated and p.domain.locked and not p.domain.stance:
-                u = np.full(len(u), hold)
+                u = least_pull(model, p.domain, x, t) if hold is None else np.full(len(u), hold)
             taus.append(t0 + t[:-1])  # drop the end: the next phase starts there
             us.append(u[:-1])
             ys.append(x[:-1, 1])
@@ -164,3 +165,21 @@ class OptimalHop:
             + f" ms, {self.solver.get('iterations', '?')} it, "
             f"{self.solver.get('wall_s', 0):.2f} s"
         )
+
+
+def least_pull(model: HopperModel, domain: Domain, x, t, margin: float = 10.0, window=5e-3):
+    """The pull [N] (<= 0) that keeps a locked mover on its stop along a flight: the
+    tensile hardstop force the motion would need with zero motor force (the foot's
+    vibration on the series spring pulls the body away from the mover after lift-off, then
+    decays), its worst value within ``window`` [s] either side, plus ``margin`` [N].
+
+    ``x`` (n, 6) are the exact states at times ``t`` [s] of the locked flight. Against a
+    constant hold of the worst value, this keeps the same motion for a tenth of the flight's
+    I^2 R: the hold otherwise costs more than the stance work of the hop."""
+    _, Lb = model.augmented_flow(domain)
+    row = Lb[contacts_of(domain).index(STOP)]
+    n = len(t)
+    X = np.hstack([x, np.zeros((n, 2)), np.ones((n, 1))])
+    lam0 = X @ row  # hardstop force with u = 0 [N]; < 0: the stop would have to pull
+    worst = np.array([lam0[(t >= ti - window) & (t <= ti + window)].min() for ti in t])
+    return np.minimum(worst, 0.0) - margin

@@ -53,7 +53,7 @@ class TrajectoryFile:
     y_ref: np.ndarray  # [m]
     yd_ref: np.ndarray  # [m/s]
     tau_apex: float  # [s] time since touchdown of the apex
-    hold_force: float  # [N] pull holding the mover in locked flight (<= 0)
+    hold_force: float  # [N] constant pull that holds the mover in any locked flight (<= 0)
     apex_state: np.ndarray  # (6,) q, q' at the apex
     hop: OptimalHop
 
@@ -62,15 +62,18 @@ class TrajectoryFile:
         return float(self.tau[-1])
 
     def force_at(self, tau: float) -> float:
-        """Feed-forward force [N] at a time since touchdown (hold after the profile)."""
-        if not 0.0 <= tau <= self.tau[-1]:
-            return self.hold_force if self.hold_force else float(self.u[-1])
+        """Feed-forward force [N] at a time since touchdown (the hold before the first
+        touchdown, the profile's last force after it)."""
+        if not 0.0 <= tau:
+            return self.hold_force
+        if tau > self.tau[-1]:
+            return float(self.u[-1])
         return float(np.interp(tau, self.tau, self.u))
 
 
 def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step: float = 2.5e-4):
     hold = hop.hold_force(model)
-    tau, u, y_ref, yd_ref, tau_apex = hop.playback_profile(model, step, hold=hold)
+    tau, u, y_ref, yd_ref, tau_apex = hop.playback_profile(model, step)
     ph = hop.phases
     np.savez_compressed(
         path,

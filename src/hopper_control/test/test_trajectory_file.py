@@ -30,9 +30,14 @@ def test_round_trip(saved):
     assert tf.parameter_hash == model.params.hash
     assert tf.cost == pytest.approx(hop.cost) and tf.f_max == pytest.approx(hop.f_max)
     np.testing.assert_allclose(tf.apex_state, hop.apex_state)
-    assert tf.hold_force < 0  # the pull that keeps the mover locked in flight
+    assert tf.hold_force < 0  # the constant pull that keeps the mover locked in any flight
     assert tf.force_at(0.0) >= 0  # D1 -> D3: non-negative force at touchdown
-    assert tf.force_at(10.0) == tf.hold_force
+    assert tf.force_at(-1.0) == tf.hold_force and tf.force_at(10.0) == tf.u[-1]
+    # In the locked flight the profile pulls the least that holds the mover: between the
+    # margin and the constant hold, and far less on average.
+    flight = tf.tau > tf.tau_apex - 0.1
+    assert np.all(tf.u[flight] <= -10.0 + 1e-9) and np.all(tf.u[flight] >= tf.hold_force - 1e-9)
+    assert np.mean(tf.u[flight] ** 2) < 0.2 * tf.hold_force**2
     assert tf.solver["success"]
     assert tf.hop.durations == pytest.approx(hop.durations)
 

@@ -1,9 +1,11 @@
-"""Offline analysis of optimal hops (ROS-free): playback in the simulator, efficiency, and the
-apex return map with its eigenvalues (paper Sec. III-B, III-C).
+"""Offline analysis of optimal hops (ROS-free): continuous playback in the simulator and the
+efficiency of the optimum (paper Sec. III-B, III-C). The return map of the loop the nodes run
+is in :mod:`hopper_planning.closed_loop`.
 
 Playback is open loop with a time reset at every touchdown: the force is a function of the
-time since the latest touchdown; in locked flight the motor holds the mover on its stop with a
-small pull (the optimizer's assumption, see :meth:`OptimalHop.hold_force`). Optional PD on y
+time since the latest touchdown; in locked flight the motor holds the mover on its stop with
+the least pull that does (the optimizer's assumption, see
+:func:`hopper_control.optimal_hop.least_pull`). Optional PD on y
 tracks the optimal y(t) (continuous, exact in the simulator's flows).
 
 The Poincare section is the apex: total vertical momentum zero in flight. Its coordinates are
@@ -13,13 +15,11 @@ the apex, y = y' = 0 and the section is (z_b, delta, delta').
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from hopper_control.optimal_hop import OptimalHop
 from hopper_description import metrics
-from hopper_description.model import STATE_NAMES, HopperModel, S
+from hopper_description.model import HopperModel, S
 from hopper_sim.hybrid import HybridSimulator, Playback, ZeroOrderHold
 
 SECTION_FREE = ("z_b", "y", "delta", "yd", "deltad")
@@ -31,25 +31,10 @@ def section_names(x_apex) -> tuple[str, ...]:
     return SECTION_LOCKED if abs(x_apex[1]) < 1e-9 and abs(x_apex[4]) < 1e-9 else SECTION_FREE
 
 
-def to_section(x, names) -> np.ndarray:
-    return np.array([x[STATE_NAMES.index(n)] for n in names])
-
-
-def from_section(model: HopperModel, s, names) -> np.ndarray:
-    x = np.zeros(6)
-    for n, v in zip(names, s, strict=True):
-        x[STATE_NAMES.index(n)] = v
-    M0 = model.M[0]
-    x[S.ZD_B] = -(M0[1] * x[S.YD] + M0[2] * x[S.DELTAD]) / M0[0]  # zero total momentum
-    return x
-
-
 def playback_for(model: HopperModel, hop: OptimalHop, kp=0.0, kd=0.0, step=STEP):
     """The simulator input that plays the hop back, and the time since touchdown at its apex."""
-    hold = hop.hold_force(model)
-    _tau, u, y, yd, tau_apex = hop.playback_profile(model, step, hold=hold)
-    after = hold if hold else float(u[-1])
-    pb = Playback(u, step, y_ref=y, yd_ref=yd, kp=kp, kd=kd, after=after)
+    _tau, u, y, yd, tau_apex = hop.playback_profile(model, step)
+    pb = Playback(u, step, y_ref=y, yd_ref=yd, kp=kp, kd=kd, after=float(u[-1]))
     return pb, tau_apex
 
 
@@ -77,57 +62,6 @@ def validate(model: HopperModel, hop: OptimalHop) -> dict:
         "clearance_error_m": float(model.foot_height(x1[:3]) - hop.clearance),
         "events": kinds,
     }
-
-
-@dataclass
-class ReturnMap:
-    names: tuple[str, ...]
-    fixed_point: np.ndarray
-    jacobian: np.ndarray
-    eigenvalues: np.ndarray
-    fixed_point_residual: float
-
-    @property
-    def max_modulus(self) -> float:
-        return float(np.max(np.abs(self.eigenvalues)))
-
-
-def return_map(model, hop, kp=0.0, kd=0.0, eps=1e-6, fixed_point_iterations=0) -> ReturnMap:
-    """Jacobian of the apex-to-apex map by central differences of the simulator.
-
-    The step eps (1e-6 in m and m/s) sits far above the simulator's accuracy (~1e-12) and far
-    below the nonlinearity of the hybrid map (events move by eps / velocity ~ 1e-6 s).
-    """
-    pb, tau_apex = playback_for(model, hop, kp, kd)
-    x0 = hop.apex_state
-    names = section_names(x0)
-    s0 = to_section(x0, names)
-
-    def P(s):
-        x1, _ = next_apex(model, hop, from_section(model, s, names), pb=pb, tau_apex=tau_apex)
-        return to_section(x1, names)
-
-    # Optional Newton refinement of the fixed point of the simulated map.
-    for _ in range(fixed_point_iterations):
-        r = P(s0) - s0
-        Jm = _jacobian(P, s0, eps, names)
-        s0 = s0 - np.linalg.solve(Jm - np.eye(len(s0)), r)
-    J = _jacobian(P, s0, eps, names)
-    res = float(np.abs(P(s0) - s0).max())
-    return ReturnMap(names, s0, J, np.linalg.eigvals(J), res)
-
-
-def _jacobian(P, s0, eps, names):
-    n = len(s0)
-    J = np.zeros((n, n))
-    for i in range(n):
-        d = np.zeros(n)
-        d[i] = eps
-        if names[i] == "y" and s0[i] < eps:  # y >= 0: one-sided at the stop
-            J[:, i] = (P(s0 + d) - P(s0)) / eps
-        else:
-            J[:, i] = (P(s0 + d) - P(s0 - d)) / (2 * eps)
-    return J
 
 
 def efficiency(model: HopperModel, hop: OptimalHop) -> dict:

@@ -21,8 +21,9 @@ from hopper_control.controller import ControllerConfig, PlaybackController
 from hopper_control.estimator import EstimatorConfig, SampleEstimator
 from hopper_control.loop import ControlChain
 from hopper_control.trajectory_file import TrajectoryFile
+from hopper_description import metrics
 from hopper_description.actuator import ActuatorLimits
-from hopper_description.model import STATE_NAMES, HopperModel, S
+from hopper_description.model import STATE_NAMES, Domain, HopperModel, S
 from hopper_sim.sensors import SensorConfig
 from hopper_sim.sim_core import SimConfig, SimulatorCore
 
@@ -37,7 +38,7 @@ class Apex:
     x: np.ndarray  # (6,) true state at the apex
     tau: float  # [s] since the detected touchdown (NaN before the first)
     t: float  # [s]
-    force_log: np.ndarray | None = None  # (n, 3): t [s], applied force [N], true y' [m/s]
+    force_log: np.ndarray | None = None  # (n, 4): t [s], force [N], true y' [m/s], domain
 
 
 class NodeLoop:
@@ -92,15 +93,14 @@ class NodeLoop:
             pos, vel = sim.measure()
             _out, cmd, _rep = chain.update(sim.t, pos, vel, sim.force)
             sim.command_for(cmd.force, cmd.enabled, sim.k)
-            if log:
-                rows.append((sim.t, sim.force, sim.sim.x[S.YD]))
-            for e in sim.step():
+            t, yd, domain = sim.t, sim.sim.x[S.YD], int(sim.sim.domain)
+            events = sim.step()
+            if log:  # the force that acted over the period (after the delay's schedule)
+                rows.append((t, sim.force, yd, domain))
+            for e in events:
                 if e.kind == "apex":
-                    if log:
-                        rows[-1] = (sim.t - sim.cfg.period, sim.force, sim.sim.x[S.YD])
-                    return Apex(
-                        e.x_minus.copy(), self.tau(e.t), e.t, np.array(rows) if log else None
-                    )
+                    log_rows = np.array(rows) if log else None
+                    return Apex(e.x_minus.copy(), self.tau(e.t), e.t, log_rows)
         raise RuntimeError(f"no apex within {max_time} s")
 
     def kick(self, dx, dtau: float = 0.0):
@@ -137,6 +137,8 @@ class LoopReturnMap:
     jacobian: np.ndarray
     eigenvalues: np.ndarray
     apex_error: float  # [m] of the first apex from the optimal one, unperturbed
+    size: float = 0.0  # kicks of the fit, in steps EPS
+    misfit: float = 0.0  # RMS residual of the affine fit over the response
 
     @property
     def max_modulus(self) -> float:
@@ -146,30 +148,56 @@ class LoopReturnMap:
 EPS = {"z_b": 1e-4, "y": 1e-4, "delta": 1e-4, "yd": 1e-3, "deltad": 1e-3, TAU: 1e-4}
 
 
-def loop_return_map(model: HopperModel, traj: TrajectoryFile, kp=0.0, kd=0.0, delay=0):
-    """Jacobian of the loop's apex-to-apex map at the optimal apex, by central differences of
-    the sampled loop. The steps (0.1 mm, 1 mm/s, 0.1 ms) sit above the loop's sampling
-    roughness (the touchdown falls elsewhere in the period: about 1e-5 m of apex height) and
-    well inside the map's linear range."""
+def loop_return_map(
+    model: HopperModel,
+    traj: TrajectoryFile,
+    kp=0.0,
+    kd=0.0,
+    delay=0,
+    sizes=(10.0, 3.0, 1.0),
+    seed=0,
+    linear=0.1,
+) -> LoopReturnMap:
+    """Jacobian of the loop's apex-to-apex map at the optimal apex: the affine fit of one hop
+    from ``8 n`` apexes kicked at random within ``size`` steps :data:`EPS` of it (1 mm,
+    10 mm/s, 1 ms at 10).
+
+    The sampled loop is rough on a small scale (where the touchdown falls in the period moves
+    the next apex by up to about 0.1 mm), so a finite difference at one small step is not its
+    linearization; a fit over kicks that spread the touchdown across the period is. Large
+    kicks leave the linear range where the mover nears a stop (the single-spring hop passes
+    within millimetres of it). So the sizes are tried largest first, and the first whose fit
+    explains the responses within ``linear`` (residual over response, RMS) is taken."""
     base = NodeLoop(model, traj, kp, kd, delay)
     names = (*section_names(traj.apex_state), TAU)
-    first = copy.deepcopy(base).next_apex()
     n = len(names)
-    J = np.zeros((n, n))
-    for i, name in enumerate(names):
-        cols = []
-        for sign in (1.0, -1.0):
-            d = np.zeros(n)
-            d[i] = sign * EPS[name]
-            if name == "y" and traj.apex_state[S.Y] + d[i] < 0.0:
-                d[i] = 0.0  # one-sided at the stop
+    first = copy.deepcopy(base).next_apex()
+    best = None
+    for size in sizes:
+        scale = np.array([EPS[name] for name in names]) * size
+        rng = np.random.default_rng(seed)
+        D, Y = [], []
+        for _ in range(8 * n):
+            d = rng.uniform(-1.0, 1.0, n) * scale
+            if "y" in names and traj.apex_state[S.Y] + d[names.index("y")] < 0.0:
+                d[names.index("y")] *= -1.0  # y >= 0: stay off the stop
             loop = copy.deepcopy(base)
             loop.kick(*_kick_of(model, names, d))
-            cols.append((_section(model, names, loop.next_apex()), d[i]))
-        (a, da), (b, db) = cols
-        J[:, i] = (a - b) / (da - db)
-    err = float(model.foot_height(first.x[:3]) - traj.clearance)
-    return LoopReturnMap(names, J, np.linalg.eigvals(J), err)
+            D.append(d)
+            Y.append(_section(model, names, loop.next_apex()))
+        X = np.hstack([np.array(D) / scale, np.ones((len(D), 1))])
+        Y = np.array(Y)
+        A, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        resp = (Y - Y.mean(axis=0)) / scale
+        res = (Y - X @ A) / scale
+        misfit = float(np.sqrt((res**2).sum() / max((resp**2).sum(), 1e-300)))
+        J = (A[:n] / scale[:, None]).T
+        if best is None or misfit < best.misfit:
+            best = LoopReturnMap(names, J, np.linalg.eigvals(J), 0.0, size, misfit)
+        if misfit <= linear:
+            break
+    best.apex_error = float(model.foot_height(first.x[:3]) - traj.clearance)
+    return best
 
 
 def error_ratios(
@@ -179,23 +207,28 @@ def error_ratios(
     kp=0.0,
     kd=0.0,
     delay=0,
-    size: float = 10.0,
+    size: float | None = None,
     hops: int = 6,
-):
+    floor: float = 0.2,
+    cap: float = 5.0,
+) -> dict:
     """Direct multi-hop check of the dominant eigenvalue: the loop started from the optimal
     apex kicked along the dominant eigenvector (``size`` map steps :data:`EPS` in its
-    largest component: 1 mm, 10 mm/s or 1 ms at 10), run against the unkicked loop for
+    largest component; default the map's fit size), run against the unkicked loop for
     ``hops`` hops. The kick's mode is read from each apex's section error through the left
     eigenvector (the other modes drop out); the ratios of its successive values are the
     eigenvalue's modulus, hop by hop, as long as the run stays linear.
 
-    Returns (apex body height errors [m] hop by hop, ratios)."""
+    Returns the apex body height errors [m] and the mode's ratios hop by hop; the first
+    hop's ratio (the check of the fitted eigenvalue: before the sampling roughness, about
+    0.05-0.2 mm per hop, or the growth of an unstable mode dominates), and the median over
+    the hops whose mode stays between ``floor`` and ``cap`` times the kick."""
     lam, V = np.linalg.eig(rm.jacobian)
     k = int(np.argmax(np.abs(lam)))
     W = np.linalg.inv(V)  # rows: left eigenvectors
     scale = np.array([EPS[n] for n in rm.names])
     v = V[:, k].real
-    v = v * size / np.abs(v / scale).max()
+    v = v * (size or rm.size) / np.abs(v / scale).max()
     nominal, kicked = NodeLoop(model, traj, kp, kd, delay), NodeLoop(model, traj, kp, kd, delay)
     kicked.kick(*_kick_of(model, rm.names, v))
     modes, heights = [complex(W[k] @ v)], []
@@ -208,4 +241,72 @@ def error_ratios(
         heights.append(float(e[0]))
         modes.append(complex(W[k] @ e))
     ratios = [abs(modes[i + 1] / modes[i]) for i in range(len(modes) - 1)]
-    return heights, ratios
+    m0 = abs(modes[0])
+    used = [
+        r
+        for i, r in enumerate(ratios)
+        if floor * m0 <= abs(modes[i]) <= cap * m0 and floor * m0 <= abs(modes[i + 1]) <= cap * m0
+    ]
+    return {
+        "apex_height_errors_m": heights,
+        "ratios": ratios,
+        "first_hop_ratio": ratios[0] if ratios else float("nan"),
+        "median_ratio": float(np.median(used)) if used else float("nan"),
+        "hops_used": len(used),
+    }
+
+
+def robot_efficiency(model: HopperModel, traj: TrajectoryFile, passive_loss: float, **loop):
+    """The energy of what the robot does over one hop of the loop (apex to apex, the third
+    after the start): stance force, flight hold and lock pulse as the zero-order hold applies
+    them, with E_elec = sum |I V| dt per period. ``passive_loss`` [J]: the energy a hop loses
+    with zero force (the paper's reference). ``loop``: :class:`NodeLoop` arguments."""
+    nl = NodeLoop(model, traj, **loop)
+    for _ in range(2):
+        nl.next_apex()
+    log = nl.next_apex(log=True).force_log
+    dt = nl.sim.cfg.period
+    u, yd, dom = log[:, 1], log[:, 2], log[:, 3]
+    p = model.params
+    elec = metrics.electrical_power(p, u, yd) * dt
+    mech = metrics.mechanical_power(u, yd) * dt
+    flight = np.isin(dom, [int(d) for d in Domain if not d.stance])
+    e_elec, e_mech = float(elec.sum()), float(mech.sum())
+    return {
+        "E_elec_J": e_elec,
+        "E_elec_flight_J": float(elec[flight].sum()),
+        "E_mech_J": e_mech,
+        "eta_elec": passive_loss / e_elec if e_elec > 0 else float("nan"),
+        "eta_mech": passive_loss / e_mech if e_mech > 0 else float("nan"),
+    }
+
+
+def steady_apex(model: HopperModel, traj: TrajectoryFile, hops: int = 20, **loop) -> dict:
+    """The loop's apex clearances [m] over ``hops`` hops from the optimal apex and the steady
+    value (mean of hops 10-20, or of the second half when fewer)."""
+    nl = NodeLoop(model, traj, **loop)
+    h = []
+    for _ in range(hops):
+        try:
+            h.append(float(model.foot_height(nl.next_apex().x[:3])))
+        except RuntimeError:
+            break
+    tail = h[9:20] if len(h) >= 20 else h[len(h) // 2 :]
+    return {"apex_clearance_m": h, "steady_m": float(np.mean(tail)) if tail else float("nan")}
+
+
+def with_constant_hold(traj: TrajectoryFile) -> TrajectoryFile:
+    """The same profile with the constant hold in place of the least pull in the locked
+    flights (for comparison: what a constant hold costs)."""
+    hop = traj.hop
+    k = hop.touchdown_phase
+    out = copy.copy(traj)
+    out.u = traj.u.copy()
+    t0 = 0.0
+    for i in list(range(k, len(hop.phases))) + list(range(k)):
+        p = hop.phases[i]
+        if not p.actuated and p.domain.locked and not p.domain.stance:
+            out.u[(traj.tau >= t0) & (traj.tau < t0 + p.duration)] = traj.hold_force
+        t0 += p.duration
+    out.u[-1] = out.u[-2]
+    return out

@@ -2,9 +2,10 @@
 
 Solves the optimal hop of both models at foot clearances 0.1-0.5 m, checks each against the
 simulator, computes peak force and mechanical/electrical efficiency (Table I), compares the
-candidate hybrid cycles at 0.3 m, computes the apex return-map eigenvalues at 0.3 m (single open
-loop, single with PD on y, double open loop), and writes ``report.md``, ``results.json``, PNG
-figures (the paper's Fig. 4a-d) and the trajectory files into ``--out``.
+candidate hybrid cycles at 0.3 m, runs the 1 kHz loop the nodes run (steady apex, the
+efficiency of what the robot does, hold included), computes the apex return-map eigenvalues of
+that loop (single open loop, single with PD on y, double open loop), and writes ``report.md``,
+``results.json``, PNG figures (the paper's Fig. 4a-d) and the trajectory files into ``--out``.
 
     reproduce --out results/
 """
@@ -17,11 +18,11 @@ import sys
 import time
 from pathlib import Path
 
-from hopper_control.trajectory_file import save_trajectory
+from hopper_control.trajectory_file import load_trajectory, save_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 
-from . import analysis
+from . import analysis, closed_loop
 from .optimizer import CYCLES, PAPER_CYCLE, OptimizationError, guess_from, solve_best, solve_hop
 
 CLEARANCES = (0.1, 0.2, 0.3, 0.4, 0.5)
@@ -61,7 +62,13 @@ def solve_series(model: HopperModel, clearances=CLEARANCES):
     return hops
 
 
-def run(out: Path, models: dict[str, HopperModel], clearances=CLEARANCES, cycles=True):
+def run(
+    out: Path,
+    models: dict[str, HopperModel],
+    clearances=CLEARANCES,
+    cycles=True,
+    eigen_clearances=CLEARANCES,
+):
     t_all = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     (out / "trajectories").mkdir(exist_ok=True)
@@ -72,15 +79,30 @@ def run(out: Path, models: dict[str, HopperModel], clearances=CLEARANCES, cycles
         log(f"[1/4] optimizing the {name}-spring robot ({PAPER_CYCLE[name]})")
         hops[name] = solve_series(model, clearances)
     solve_wall = time.perf_counter() - t_solve
-    log("[2/4] validating against the simulator and computing efficiency")
+    log("[2/4] validating against the simulator, efficiency, the 1 kHz loop of the nodes")
+    trajectories: dict[str, dict] = {}
     for name, model in models.items():
         rows = {}
         for h, hop in hops[name].items():
             v = analysis.validate(model, hop)
             e = analysis.efficiency(model, hop)
-            save_trajectory(out / "trajectories" / f"{name}_{h:.2f}.npz", hop, model)
+            path = out / "trajectories" / f"{name}_{h:.2f}.npz"
+            save_trajectory(path, hop, model)
+            tf = trajectories.setdefault(name, {})[h] = load_trajectory(path, model.params)
+            gains = PD_GAINS if name == "single" else {}
+            loss = e["E_loss_passive_J"]
+            robot = closed_loop.robot_efficiency(model, tf, loss, **gains)
+            constant = closed_loop.robot_efficiency(
+                model, closed_loop.with_constant_hold(tf), loss, **gains
+            )
+            steady = closed_loop.steady_apex(model, tf, **gains)
             rows[f"{h:.1f}"] = {
                 **e,
+                "robot": robot,
+                "robot_constant_hold": constant,
+                "loop": "PD on y" if gains else "open loop",
+                "loop_apex_clearance_m": steady["apex_clearance_m"],
+                "loop_steady_apex_m": steady["steady_m"],
                 "cost_N2s": hop.cost,
                 "durations_s": hop.durations,
                 "hold_force_N": hop.hold_force(model),
@@ -91,7 +113,9 @@ def run(out: Path, models: dict[str, HopperModel], clearances=CLEARANCES, cycles
             log(
                 f"  {name} {h:.1f} m: F_max {e['F_max_N']:6.1f} N, eta_mech "
                 f"{100 * e['eta_mech']:4.1f} %, eta_elec {100 * e['eta_elec']:4.1f} %, "
-                f"playback apex error {1e3 * v['apex_position_error_m']:.3f} mm"
+                f"playback apex error {1e3 * v['apex_position_error_m']:.3f} mm; the 1 kHz "
+                f"loop: eta_elec {100 * robot['eta_elec']:4.1f} % (constant hold "
+                f"{100 * constant['eta_elec']:4.1f} %), steady apex {steady['steady_m']:.4f} m"
             )
         results["models"][name] = {"parameter_hash": model.params.hash, "table": rows}
     results["paper"]["table"] = {
@@ -127,27 +151,37 @@ def run(out: Path, models: dict[str, HopperModel], clearances=CLEARANCES, cycles
             results.setdefault("cheapest_cycle", {})[mname] = min(
                 ok, key=lambda c: ok[c]["cost_N2s"]
             )
-    log("[4/4] apex return maps at 0.3 m")
-    eig = {}
+    log("[4/4] apex return maps of the 1 kHz loop the nodes run")
+    eig: dict = {}
     cases = []
     if "single" in models:
         cases += [("single_open", "single", {}), ("single_pd", "single", PD_GAINS)]
     if "double" in models:
         cases += [("double_open", "double", {})]
     for case, mname, gains in cases:
-        if 0.3 not in hops[mname]:
-            continue
-        rm = analysis.return_map(models[mname], hops[mname][0.3], **gains)
-        eig[case] = {
-            "section": list(rm.names),
-            "eigenvalues_real": rm.eigenvalues.real.tolist(),
-            "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
-            "max_modulus": rm.max_modulus,
-            "fixed_point_residual": rm.fixed_point_residual,
-            "paper_max_modulus": PAPER_EIG[case],
-            "gains": gains,
-        }
-        log(f"  {case}: max |lambda| = {rm.max_modulus:.3f} (paper {PAPER_EIG[case]})")
+        for h in eigen_clearances:
+            if h not in trajectories.get(mname, {}):
+                continue
+            model, tf = models[mname], trajectories[mname][h]
+            rm = closed_loop.loop_return_map(model, tf, **gains)
+            check = closed_loop.error_ratios(model, tf, rm, **gains)
+            eig.setdefault(case, {})[f"{h:.1f}"] = {
+                "section": list(rm.names),
+                "eigenvalues_real": rm.eigenvalues.real.tolist(),
+                "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
+                "max_modulus": rm.max_modulus,
+                "fit_size": rm.size,
+                "fit_misfit": rm.misfit,
+                "multi_hop": check,
+                "paper_max_modulus": PAPER_EIG[case] if h == 0.3 else None,
+                "gains": gains,
+            }
+            log(
+                f"  {case} {h:.1f} m: max |lambda| = {rm.max_modulus:.3f}, multi-hop "
+                f"{check['first_hop_ratio']:.3f} (first hop), {check['median_ratio']:.3f} "
+                f"(median of {check['hops_used']})"
+                + (f" (paper {PAPER_EIG[case]})" if h == 0.3 else "")
+            )
     results["eigenvalues"] = eig
     results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
     figures(out, models, hops)
@@ -269,27 +303,80 @@ def report_md(r: dict) -> str:
             )
             + " (paper: about 40-47 %).",
         ]
+    lines += [
+        "",
+        "## What the robot does: the 1 kHz loop of the nodes",
+        "",
+        "The paper's efficiencies count the optimal force only. The robot also pulls the mover",
+        "onto its stop through the locked flights (a one-sided stop cannot hold it against the",
+        "foot's vibration after lift-off) and plays the force through a 1 kHz zero-order hold.",
+        "`eta_elec robot` is the passive loss over sum |I V| dt of one hop of that loop (the",
+        "single-spring robot with PD on y, the double open loop), with the least pull that keeps",
+        "the mover locked; `constant hold` with the worst pull held throughout the flight.",
+        "",
+        "| H_f [m] | model | eta_elec (paper's definition) | eta_elec robot | flight part "
+        "[J] | constant hold | eta_mech robot | loop steady apex [m] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for h in r["clearances"]:
+        for m in ("single", "double"):
+            row = r["models"].get(m, {}).get("table", {}).get(f"{h:.1f}")
+            if row is None:
+                continue
+            rb, ch = row["robot"], row["robot_constant_hold"]
+            lines.append(
+                f"| {h:.1f} | {m} | {100 * row['eta_elec']:.0f} % | {100 * rb['eta_elec']:.0f} % "
+                f"| {rb['E_elec_flight_J']:.2f} | {100 * ch['eta_elec']:.0f} % "
+                f"({ch['E_elec_flight_J']:.2f} J) | {100 * rb['eta_mech']:.0f} % | "
+                f"{row['loop_steady_apex_m']:.4f} ({row['loop']}) |"
+            )
     if r.get("eigenvalues"):
         lines += [
             "",
-            "## Return-map eigenvalues at 0.3 m (apex section)",
+            "## Return-map eigenvalues of the loop the nodes run (apex section)",
             "",
-            "| case | max abs(lambda) | paper | eigenvalues | section |",
-            "|---|---|---|---|---|",
+            "The map is that of the 1 kHz loop: the estimator's detected touchdown resets the",
+            "playback time, the flight pull, the zero-order hold. Its state is the apex section",
+            "and the time since the detected touchdown at the apex (with force in flight, the",
+            "single-spring hop's next flight depends on it). `multi-hop` is the direct check: the",
+            "loop kicked along the dominant eigenvector against the unkicked loop, the ratio of",
+            "the mode's successive apex errors at the first hop and, over the hops that stay",
+            "above the loop's roughness and inside its linear range, their median (n hops).",
+            "",
+            "| case | H_f [m] | max abs(lambda) | multi-hop: first | median (n) | paper | "
+            "eigenvalues | fit kicks |",
+            "|---|---|---|---|---|---|---|---|",
         ]
-        for case, e in r["eigenvalues"].items():
-            ev = ", ".join(
-                f"{a:.3f}{b:+.3f}j" if abs(b) > 1e-9 else f"{a:.3f}"
-                for a, b in zip(e["eigenvalues_real"], e["eigenvalues_imag"], strict=True)
-            )
-            lines.append(
-                f"| {case} | {e['max_modulus']:.3f} | {e['paper_max_modulus']} | {ev} | "
-                f"{', '.join(e['section'])} |"
-            )
+        for case, per in r["eigenvalues"].items():
+            for h, e in per.items():
+                ev = ", ".join(
+                    f"{a:.3f}{b:+.3f}j" if abs(b) > 1e-9 else f"{a:.3f}"
+                    for a, b in zip(e["eigenvalues_real"], e["eigenvalues_imag"], strict=True)
+                    if abs(complex(a, b)) > 0.01
+                )
+                paper = e["paper_max_modulus"] if e["paper_max_modulus"] is not None else ""
+                mh = e["multi_hop"]
+                lines.append(
+                    f"| {case} | {h} | {e['max_modulus']:.3f} | "
+                    f"{mh['first_hop_ratio']:.3f} | {mh['median_ratio']:.3f} "
+                    f"({mh['hops_used']}) | {paper} | {ev} | "
+                    f"x{e['fit_size']:g} (misfit {100 * e['fit_misfit']:.0f} %) |"
+                )
         lines += [
             "",
             f"PD on y for the single-spring robot: kp = {PD_GAINS['kp']:g} N/m, "
             f"kd = {PD_GAINS['kd']:g} N s/m, tracking the optimal y(t).",
+            "",
+            "Against the paper (1.711 / 0.332 / 0.803 at 0.3 m): the ordering and the verdicts",
+            "agree (the single-spring open loop is unstable, PD on y makes it stable, the double",
+            "spring is stable open loop). The single-spring open-loop value is larger here: its",
+            "optimum pulls the mover up hard in the last milliseconds before touchdown, so a",
+            "touchdown earlier or later than the playback's clock meets a different force; how",
+            "strongly depends on the parameter set (the paper publishes none) and on that force.",
+            "One eigenvalue near 1 is the mover's position in flight: without the parallel",
+            "spring nothing restores it. The sampled loop is rough on the scale of a tenth of a",
+            "millimetre (where the touchdown falls in the period), which limits the agreement of",
+            "fit and multi-hop check to a few hundredths.",
         ]
     if r.get("cycles"):
         lines += [
@@ -324,6 +411,13 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/reproduce"))
     ap.add_argument("--double-params", type=Path, help="YAML file for the double-spring robot")
     ap.add_argument("--single-params", type=Path, help="YAML file for the single-spring robot")
+    ap.add_argument(
+        "--eigen-clearances",
+        type=float,
+        nargs="+",
+        default=list(CLEARANCES),
+        help="foot clearances [m] of the return maps (default: all five)",
+    )
     a = ap.parse_args(argv)
     models = {
         "single": HopperModel(
@@ -334,7 +428,7 @@ def main(argv=None) -> int:
         ),
     }
     try:
-        run(a.out, models)
+        run(a.out, models, eigen_clearances=tuple(a.eigen_clearances))
     except OptimizationError as e:
         print(f"reproduce: {e}\n{json.dumps(e.report, indent=1)}", file=sys.stderr)
         return 1

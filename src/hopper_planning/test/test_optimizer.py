@@ -6,9 +6,10 @@ import json
 import numpy as np
 import pytest
 
+from hopper_control.trajectory_file import load_trajectory, save_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
-from hopper_planning import analysis
+from hopper_planning import analysis, closed_loop
 from hopper_planning.optimizer import CYCLES, OptimizationError, solve_hop
 from hopper_planning.reproduce import CLEARANCES, PD_GAINS, main, solve_series
 
@@ -59,16 +60,66 @@ def test_playback_in_the_simulator_reproduces_the_next_apex_within_1_mm(hops, mo
             assert v["apex_position_error_m"] < 1e-3, (m, h, v)
 
 
-def test_return_map_stability_at_0_3_m(hops, models):
-    single = analysis.return_map(models["single"], hops["single"][0.3])
-    # Not asymptotically stable: a neutral direction (shifting the mover) and worse.
-    assert single.max_modulus >= 1.0 - 1e-3, single.eigenvalues
-    pd = analysis.return_map(models["single"], hops["single"][0.3], **PD_GAINS)
-    assert pd.max_modulus <= 0.6, pd.eigenvalues
-    double = analysis.return_map(models["double"], hops["double"][0.3])
-    assert double.max_modulus < 1.0, double.eigenvalues
-    for rm in (single, pd, double):
-        assert rm.fixed_point_residual < 1e-3
+@pytest.fixture(scope="module")
+def files(hops, models, tmp_path_factory):
+    """The 0.3 m trajectory files as the controller loads them."""
+    d = tmp_path_factory.mktemp("traj")
+    out = {}
+    for m in models:
+        save_trajectory(d / f"{m}.npz", hops[m][0.3], models[m])
+        out[m] = load_trajectory(d / f"{m}.npz", models[m].params)
+    return out
+
+
+def test_return_maps_of_the_1khz_loop_at_0_3_m(files, models):
+    """The paper's verdicts for the loop the nodes run (time reset at the detected touchdown,
+    flight pull, zero-order hold): single open loop unstable, PD on y stable, double stable
+    open loop; each eigenvalue confirmed within 0.1 (0.2 relative for the unstable one) by
+    the first hop of a run kicked along its eigenvector."""
+    cases = {
+        "single_open": ("single", {}),
+        "single_pd": ("single", PD_GAINS),
+        "double_open": ("double", {}),
+    }
+    lam = {}
+    for case, (m, gains) in cases.items():
+        rm = closed_loop.loop_return_map(models[m], files[m], **gains)
+        check = closed_loop.error_ratios(models[m], files[m], rm, **gains, hops=2)
+        lam[case] = rm.max_modulus
+        tol = 0.2 * rm.max_modulus if rm.max_modulus > 1 else 0.1
+        assert abs(check["first_hop_ratio"] - rm.max_modulus) < tol, (case, rm, check)
+        assert rm.misfit < 0.1, (case, rm)
+    assert lam["single_open"] > 1.5 and lam["single_pd"] < 0.6 and lam["double_open"] < 0.9, lam
+
+
+def test_double_open_loop_decays_as_its_eigenvalue_over_six_hops(files, models):
+    rm = closed_loop.loop_return_map(models["double"], files["double"])
+    check = closed_loop.error_ratios(models["double"], files["double"], rm, size=30.0)
+    assert check["hops_used"] >= 4 and abs(check["median_ratio"] - rm.max_modulus) < 0.1, check
+
+
+def test_the_robot_pays_for_the_flight_pull_and_the_least_pull_keeps_it_small(files, models):
+    """The efficiency of what the robot does (hold included) beside the paper's definition;
+    the least pull holds the same hop as a constant hold for a fraction of its energy."""
+    m, tf = models["double"], files["double"]
+    paper = analysis.efficiency(m, tf.hop)
+    robot = closed_loop.robot_efficiency(m, tf, paper["E_loss_passive_J"])
+    constant = closed_loop.robot_efficiency(
+        m, closed_loop.with_constant_hold(tf), paper["E_loss_passive_J"]
+    )
+    assert 0 < robot["E_elec_flight_J"] < 0.25 * constant["E_elec_flight_J"]
+    assert constant["eta_elec"] < robot["eta_elec"] < paper["eta_elec"]
+    assert robot["eta_mech"] == pytest.approx(paper["eta_mech"], rel=0.05)
+    a = closed_loop.steady_apex(m, tf, hops=8)["apex_clearance_m"]
+    b = closed_loop.steady_apex(m, closed_loop.with_constant_hold(tf), hops=8)["apex_clearance_m"]
+    np.testing.assert_allclose(a, b, atol=2e-4)  # the same hop
+
+
+def test_the_1khz_loop_holds_the_optimum_within_1_mm(files, models):
+    """Lockstep at 1 kHz, noise-free sensors: double open loop and single with PD."""
+    for m, gains in (("double", {}), ("single", PD_GAINS)):
+        s = closed_loop.steady_apex(models[m], files[m], **gains)
+        assert abs(s["steady_m"] - 0.3) < 1e-3, (m, s)
 
 
 def test_cheapest_cycles_are_the_papers(models):
@@ -90,12 +141,15 @@ def test_unreachable_clearance_reports_failure(models):
 
 
 def test_reproduce_writes_report_and_results(tmp_path, capsys):
-    assert main(["--out", str(tmp_path)]) == 0
+    assert main(["--out", str(tmp_path), "--eigen-clearances", "0.3"]) == 0
     r = json.loads((tmp_path / "results.json").read_text())
     assert set(r["eigenvalues"]) == {"single_open", "single_pd", "double_open"}
     assert set(r["models"]["double"]["table"]) == {"0.1", "0.2", "0.3", "0.4", "0.5"}
     md = (tmp_path / "report.md").read_text()
     assert "250.1" in md and "1.711" in md  # the paper's numbers beside ours
+    assert "eta_elec robot" in md and "multi-hop" in md
+    row = r["models"]["double"]["table"]["0.3"]
+    assert row["robot"]["eta_elec"] < row["eta_elec"]  # the pull in flight costs
     for f in (
         "fig4a_body_height",
         "fig4b_forces_all_clearances",
