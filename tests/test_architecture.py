@@ -134,6 +134,6 @@ def test_core_enumerations_agree_with_the_messages():
         assert getattr(ActuatorCommand, f"SOURCE_{s.name}") == s.value
     for d in Domain:
         assert getattr(HopState, f"DOMAIN_{d.name}") == d.value
-    assert set(EVENT_CODES) == {*EVENT_IMPACT, *EVENT_RELEASE, "apex"}
+    assert set(EVENT_CODES) == {*EVENT_IMPACT, *EVENT_RELEASE, "apex", "perturbation"}
     for kind, code in EVENT_CODES.items():
         assert getattr(HopEvent, kind.upper()) == code

@@ -57,8 +57,13 @@ def test_double_spring_holds_0_3_m_and_is_stable(ros_env, traj_dir, tmp_path):
     assert len(apexes) >= 15
     for hop, h in apexes:
         assert abs(h - 0.3) <= 0.01, (hop, h)
+    # The 1 kHz loop holds the optimum: the steady apex (mean of hops 10-20) within 1 mm.
+    steady = [h for hop, h in apexes if 10 <= hop <= 20]
+    assert len(steady) >= 10 and abs(sum(steady) / len(steady) - 0.3) <= 1e-3, apexes
     p = s["poincare"]
-    assert p["estimate_valid"] and p["max_modulus"] < 1.0, p
+    assert p["max_modulus"] < 1.0, p
+    # Without kicks the hops barely differ: the monitor's fit is valid only with spread.
+    assert p["estimate_valid"] or max(steady) - min(steady) < 5e-4, (p, steady)
     # The estimator against ground truth: >= 99 % of samples in the true domain, touchdown
     # detected within two control periods.
     e = s["estimator"]
@@ -73,11 +78,33 @@ def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
     errors = [abs(h - 0.3) if h is not None else 1.0 for _hop, h in true_apexes(open_loop, 5)]
     fails = max(errors) > 0.05 or open_loop["poincare"]["max_modulus"] >= 1.0
     assert fails, errors
-    pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14", "--pd")
+    pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "20", "--pd")
     assert_ok(pd)
-    errors = [abs(h - 0.3) for _hop, h in true_apexes(pd, after=5)]
-    assert max(errors) <= 0.03, errors  # holds the height (1.5-2.5 cm below: sampled 1 kHz PD)
-    assert max(errors[-4:]) - min(errors[-4:]) <= 0.006, errors  # and steadily
+    apexes = true_apexes(pd, after=9)
+    errors = [abs(h - 0.3) for _hop, h in apexes]
+    assert len(errors) >= 10 and max(errors) <= 0.005, apexes  # holds the height
+    steady = [h for _hop, h in apexes]  # hops 10-20: within 2 mm on average
+    assert abs(sum(steady) / len(steady) - 0.3) <= 2e-3, apexes
+
+
+def test_monitor_agrees_with_the_offline_map_of_the_same_loop(ros_env, traj_dir, tmp_path):
+    """The Poincare monitor over the lockstep graph, excited by the simulator's kicks (5 mm
+    every 4th apex, a known input it leaves out of the fit), against the apex return map of
+    the same 1 kHz loop computed offline from the same trajectory file."""
+    from hopper_control.trajectory_file import load_trajectory, trajectory_path
+    from hopper_description.model import HopperModel
+    from hopper_description.parameters import default_params
+    from hopper_planning.closed_loop import loop_return_map
+
+    s = bringup(
+        ros_env, traj_dir, tmp_path, "--model", "double", "--hops", "32", "--perturb-every", "4"
+    )
+    p = s["poincare"]
+    assert p["estimate_valid"], p
+    params = default_params("double")
+    tf = load_trajectory(trajectory_path(traj_dir, "double", 0.3), params)
+    offline = loop_return_map(HopperModel(params), tf).max_modulus
+    assert abs(p["max_modulus"] - offline) <= 0.1, (p["max_modulus"], offline)
 
 
 def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_dir, tmp_path):

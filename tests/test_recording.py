@@ -102,6 +102,12 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     assert len(rows) >= hops - 2
     assert all(abs(float(r_["apex_clearance_m"]) - 0.3) < 0.01 for r_ in rows[5:])
     assert all(float(r_["peak_force_N"]) > 50 for r_ in rows)
+    # The efficiency of what the robot did (flight pull included) beside the paper's
+    # definition (stance force only): the pull costs, but the least pull keeps it small.
+    for r_ in rows[5:]:
+        e_all, e_stance = float(r_["E_elec_J"]), float(r_["E_elec_stance_J"])
+        assert 0 < e_stance < e_all < 1.5 * e_stance, r_
+        assert 0.3 < float(r_["eta_elec"]) < float(r_["eta_elec_stance"]) < 0.8, r_
     for f in ("hops.md", "phase_portrait.png", "force_deflection.png"):
         assert (rep / f).stat().st_size > 500
     broken = tmp_path / "broken"

@@ -6,7 +6,10 @@ Reads hop_events, hop_state, joint_states, robot_parameters and ground_truth whe
 same works for a bag of the real robot, which has none) through the run evaluation the bringup
 uses and writes ``hops.csv`` and ``hops.md`` (apex height and clearance,
 touchdown and lift-off times, stance duration, peak force, mechanical and electrical energy per
-hop), ``phase_portrait.png`` (z_b' against z_b over all hops, the optimal trajectory overlaid
+hop; the electrical efficiency of what the robot did, ``eta_elec`` over all of the hop's force
+(flight hold and lock pulse included), beside ``eta_elec_stance`` over its stance force alone,
+the paper's definition; both against the loss of a zero-force hop from the previous apex),
+``phase_portrait.png`` (z_b' against z_b over all hops, the optimal trajectory overlaid
 when given, as the paper's Fig. 6) and ``force_deflection.png``. A bad or truncated bag gives a
 clear error and exit code 2.
 """
@@ -22,10 +25,15 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import Reader
 
-from hopper_ros.ros_conversions import EVENT_KINDS
+from hopper_description.model import HopperModel
+from hopper_planning import analysis
+from hopper_ros.ros_conversions import EVENT_KINDS, params_from_msg
+from hopper_sim.hybrid import apex_state
 
 from .evaluation import RunEvaluation
 from .record import hopper_typestore
+
+NAN = float("nan")
 
 
 class BagError(RuntimeError):
@@ -81,8 +89,10 @@ def per_hop(data: dict) -> list[dict]:
         kind = EVENT_KINDS.get(m.event, "unknown")
         ev.event(stamp(m.header), kind, m.hop_index, s.foot_height, s.q[0], s.energy)
     rows = []
+    prev_clearance = NAN
     for r in ev.hops(par):
         if r["hop"] == 0 or math.isnan(r["touchdown_s"]):
+            prev_clearance = r["apex_clearance_est_m"]
             continue
         row = {
             "hop": r["hop"],
@@ -96,11 +106,31 @@ def per_hop(data: dict) -> list[dict]:
             "E_mech_J": r["mechanical_work_J"],
         }
         if "electrical_energy_J" in r:
+            loss = _passive_loss(par, prev_clearance)
             row["E_elec_J"] = r["electrical_energy_J"]
+            row["E_elec_stance_J"] = r["electrical_energy_stance_J"]
+            row["eta_elec"] = loss / r["electrical_energy_J"]
+            row["eta_elec_stance"] = loss / r["electrical_energy_stance_J"]
         if r["apex_clearance_true_m"] is not None:
             row["apex_clearance_true_m"] = r["apex_clearance_true_m"]
         rows.append(row)
+        prev_clearance = r["apex_clearance_est_m"]
     return rows
+
+
+_LOSS: dict = {}  # (parameter hash, clearance [mm]) -> passive loss [J]
+
+
+def _passive_loss(par, clearance: float) -> float:
+    """The energy [J] a zero-force hop from the previous apex (the mover on its stop) loses:
+    the reference of the efficiencies (NaN without parameters or a previous apex)."""
+    if par is None or not math.isfinite(clearance) or clearance <= 0.0:
+        return NAN
+    key = (par.parameter_hash, round(1e3 * clearance))
+    if key not in _LOSS:
+        model = HopperModel(params_from_msg(par))
+        _LOSS[key] = analysis.passive_loss(model, apex_state(model, key[1] * 1e-3))
+    return _LOSS[key]
 
 
 def write_tables(rows, out: Path):

@@ -5,8 +5,8 @@ truth, fed message by message from a live graph (the bringup's watcher) or from 
 Inputs, all stamped with the sample time [s]:
 
 * events of the phase estimator (touchdown, lift-off, apex, ...) with the estimated state;
-* the estimator's domain per sample, and optionally its motor force and y' (per-hop peak force
-  and work, kept only when ``keep_samples``);
+* the estimator's domain per sample, and optionally its motor force and y' (per-hop peak force,
+  work and electrical energy, in stance and in all, kept only when ``keep_samples``);
 * the true events (the simulator's ground_truth/events, the board emulator's log: touchdown and
   apex with the exact state) and, for the estimator's domain agreement, the true domain per
   sample (ground_truth); a bag without true events gets them from the true samples;
@@ -58,7 +58,7 @@ class RunEvaluation:
         self.agree = self.compared = 0
         self._truth: OrderedDict[int, int] = OrderedDict()  # stamp [us] -> true domain
         self._prev_true_stance: bool | None = None
-        self._samples: list[tuple[float, float, float]] = []  # (t, u, yd)
+        self._samples: list[tuple[float, float, float, float]] = []  # (t, u, yd, stance)
 
     # -- feeding ------------------------------------------------------------------------------
     @staticmethod
@@ -91,7 +91,7 @@ class RunEvaluation:
             self.compared += 1
             self.agree += int(true == domain)
         if self.keep_samples:
-            self._samples.append((t, u, yd))
+            self._samples.append((t, u, yd, float(Domain(domain).stance)))
 
     def event(self, t: float, kind: str, hop: int, clearance=NAN, height=NAN, energy=NAN):
         if kind == "touchdown":
@@ -116,7 +116,7 @@ class RunEvaluation:
         the touchdown and lift-off before it, peak force and work of the hop (from the
         monitor, or from the samples when kept; electrical energy too with ``params``)."""
         rows = []
-        samples = np.array(sorted(self._samples)) if self._samples else np.zeros((0, 3))
+        samples = np.array(sorted(self._samples)) if self._samples else np.zeros((0, 4))
         prev_t = -math.inf
         for a in sorted(self.apexes, key=lambda a: a.t):
             td = [x for x in self.touchdowns if prev_t < x < a.t]
@@ -136,11 +136,17 @@ class RunEvaluation:
             row.update(self.monitor.get(a.hop, {}))
             if len(samples):
                 sel = (samples[:, 0] > prev_t) & (samples[:, 0] <= a.t)
-                t, u, yd = samples[sel].T
+                t, u, yd, stance = samples[sel].T
                 row["peak_force_N"] = float(np.abs(u).max()) if len(u) else NAN
                 row["mechanical_work_J"] = metrics.mechanical_energy(t, u, yd)
                 if params is not None:
+                    # All of it (stance force, flight hold, lock pulse), and the stance part
+                    # alone: the paper's definition counts the optimal stance force only.
+                    st = stance > 0.5
                     row["electrical_energy_J"] = metrics.electrical_energy(params, t, u, yd)
+                    row["electrical_energy_stance_J"] = metrics.electrical_energy(
+                        params, t[st], u[st], yd[st]
+                    )
             rows.append(row)
             prev_t = a.t
         return rows

@@ -23,6 +23,7 @@ from hopper_description.metrics import HopWork
 from hopper_description.model import STATE_NAMES
 from hopper_description.model import S as IDX
 
+KICK_MATCH = 0.02  # [s] a perturbation this close to an apex was applied at that apex
 # Coordinates a section may use (z_b' is fixed by the zero momentum of the apex).
 SECTION_COORDINATES = ("z_b", "y", "delta", "yd", "deltad")
 
@@ -68,6 +69,9 @@ class PoincareMonitor:
         self.min_spread = min_spread
         self.max_condition = max_condition
         self.samples: deque = deque(maxlen=window + 1)
+        self.kicked: deque = deque(maxlen=window + 1)  # the state was kicked at that apex
+        self.times: deque = deque(maxlen=window + 1)
+        self._pending_kicks: list[float] = []
         self._last_energy: float | None = None
         self.work = HopWork()
         self.last: MonitorReport | None = None
@@ -76,26 +80,45 @@ class PoincareMonitor:
         """Per control period: accumulate the hop's peak force and mechanical work."""
         self.work.add(u, yd, dt)
 
-    def on_apex(self, hop_index: int, x, clearance: float, energy: float) -> MonitorReport:
+    def on_perturbation(self, t: float):
+        """A deliberate kick of the state at the apex at time ``t`` [s] (a known input): the
+        apex pairs that start or end there are not samples of the map (taken as ones, the
+        kick enters the fit as noise on the regressor and biases the estimate toward zero)."""
+        if self.times and abs(self.times[-1] - t) <= KICK_MATCH:
+            self.kicked[-1] = True
+        else:
+            self._pending_kicks.append(t)
+
+    def on_apex(
+        self, hop_index: int, x, clearance: float, energy: float, t: float = float("nan")
+    ) -> MonitorReport:
         """At an apex: ``x`` the (6,) state, ``clearance`` the foot clearance [m], ``energy``
-        the mechanical energy [J]."""
+        the mechanical energy [J], ``t`` its time [s] (to match perturbations)."""
         x = np.asarray(x, float)
         s = x[self._index]
         apex_height = x[IDX.Z_B]
+        kicked = any(abs(k - t) <= KICK_MATCH for k in self._pending_kicks)
+        self._pending_kicks = [k for k in self._pending_kicks if k > t + KICK_MATCH]
         self.samples.append(s)
+        self.kicked.append(kicked)
+        self.times.append(t)
         S = np.array(self.samples)
         n = S.shape[1]
         J = np.full((n, n), np.nan)
         fp = np.full(n, np.nan)
         eig = np.full(n, np.nan, dtype=complex)
-        cond, valid, used = float("inf"), False, len(S) - 1
+        # A kicked apex's recorded state may hold part of the kick (the estimate at the apex
+        # sample can already see it): neither pair that touches it samples the map.
+        k = np.array(self.kicked, bool)
+        start = ~(k[:-1] | k[1:])
+        cond, valid, used = float("inf"), False, int(start.sum())
         if used >= n + 2:
-            X = np.hstack([S[:-1], np.ones((used, 1))])
-            Y = S[1:]
-            spread = np.ptp(S[:-1], axis=0)
+            X = np.hstack([S[:-1][start], np.ones((used, 1))])
+            Y = S[1:][start]
+            spread = np.ptp(X[:, :n], axis=0)
             scale = np.maximum(spread, 1e-12)
             Xs = X.copy()
-            Xs[:, :n] = (X[:, :n] - S[:-1].mean(axis=0)) / scale
+            Xs[:, :n] = (X[:, :n] - X[:, :n].mean(axis=0)) / scale
             cond = float(np.linalg.cond(Xs))
             ridge = 1e-9
             A = np.linalg.solve(X.T @ X + ridge * np.eye(n + 1), X.T @ Y)  # (n+1, n)

@@ -1,7 +1,9 @@
 """Poincare monitor node: the apex return map estimated from the measured hops.
 
 Subscribes: hop_events (hopper_msgs/HopEvent, reliable; apexes), hop_state (best effort; peak
-  force and mechanical work per hop).
+  force and mechanical work per hop), ground_truth/events (the simulator's; only its
+  PERTURBATION events: a deliberate kick is a known input, the apex pair it starts is left out
+  of the fit).
 Publishes:  poincare (hopper_msgs/PoincareReport, reliable + transient local), /diagnostics
   (WARN when max |lambda| exceeds warn_modulus, ERROR at 1 or above).
 Parameters: target_clearance [m] (settable), section (comma-separated of z_b, y, delta, yd,
@@ -23,9 +25,11 @@ from hopper_ros.node_util import (
     declare,
     publish_status,
     qos_best_effort,
+    qos_events,
     qos_latched,
     qos_reliable,
     run_node,
+    stamp_to_float,
 )
 
 from .monitor import PoincareMonitor
@@ -51,6 +55,7 @@ class MonitorNode(Node):
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
+        self.create_subscription(HopEvent, "ground_truth/events", self.on_kick, qos_events())
         # Deep queue: the per-hop peak force and work need every sample, not the newest only.
         self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort(500))
         self.add_on_set_parameters_callback(self.on_set)
@@ -65,11 +70,16 @@ class MonitorNode(Node):
     def on_state(self, msg: HopState):
         self.mon.on_sample(msg.actuator_force, msg.qd[1], self.period)
 
+    def on_kick(self, msg: HopEvent):
+        if msg.event == HopEvent.PERTURBATION:
+            self.mon.on_perturbation(stamp_to_float(msg.header.stamp))
+
     def on_event(self, msg: HopEvent):
         if msg.event != HopEvent.APEX:
             return
         st = msg.state
-        r = self.mon.on_apex(st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy)
+        t = stamp_to_float(msg.header.stamp)
+        r = self.mon.on_apex(st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy, t)
         rep = PoincareReport()
         rep.header = msg.header
         rep.hop_index = r.hop_index

@@ -6,6 +6,7 @@ uint8 LOCK=4        # mover returns to its hardstop (plastic impact)
 uint8 APEX=5        # top of flight: total vertical momentum crosses zero going down
 uint8 BOTTOM_STRIKE=6   # mover reaches the lower end of its travel (plastic impact)
 uint8 BOTTOM_RELEASE=7  # mover leaves the lower end of its travel
+uint8 PERTURBATION=8    # the simulator kicked the state (ground_truth/events only)
 
 std_msgs/Header header   # stamp: time of the event
 uint8 event              # one of the constants above

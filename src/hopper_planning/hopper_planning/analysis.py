@@ -71,13 +71,7 @@ def efficiency(model: HopperModel, hop: OptimalHop) -> dict:
     yd = x[:, S.YD]
     e_mech = metrics.mechanical_energy(t, u, yd)
     e_elec = metrics.electrical_energy(model.params, t, u, yd)
-    x0 = hop.apex_state
-    sim = HybridSimulator(model, x0)
-    sim.run(ZeroOrderHold([], 1e-3), t_end=3.0, max_apex=1, record=False)
-    x1 = [e for e in sim.events if e.kind == "apex"][-1].x_minus
-    e0 = model.energy(x0[:3], x0[3:]).total
-    e1 = model.energy(x1[:3], x1[3:]).total
-    loss = e0 - e1
+    loss = passive_loss(model, hop.apex_state)
     return {
         "E_mech_J": e_mech,
         "E_elec_J": e_elec,
@@ -86,3 +80,12 @@ def efficiency(model: HopperModel, hop: OptimalHop) -> dict:
         "eta_elec": float(loss / e_elec),
         "F_max_N": hop.f_max,
     }
+
+
+def passive_loss(model: HopperModel, x0) -> float:
+    """Energy [J] a hop from apex state ``x0`` loses with zero motor force (to the next apex):
+    the reference of the paper's efficiencies."""
+    sim = HybridSimulator(model, np.asarray(x0, float).copy())
+    sim.run(ZeroOrderHold([], 1e-3), t_end=3.0, max_apex=1, record=False)
+    x1 = [e for e in sim.events if e.kind == "apex"][-1].x_minus
+    return float(model.total_energy(x0) - model.total_energy(x1))

@@ -46,7 +46,9 @@ class NodeLoop:
 
     ``x0``: the initial state (default the trajectory's optimal apex); the estimator starts
     there with the last touchdown ``tau_apex`` ago, as in the periodic hop. ``delay``: the
-    actuation delay [periods] (0: lockstep)."""
+    actuation delay [periods] (0: lockstep); ``perturb_every``/``perturb_size`` kick the
+    body height at every n-th apex by that much [m], alternating in sign (the simulator's
+    automatic perturbation)."""
 
     def __init__(
         self,
@@ -59,6 +61,8 @@ class NodeLoop:
         x0=None,
         period: float = 1e-3,
         controller: ControllerConfig | None = None,
+        perturb_every: int = 0,
+        perturb_size: float = 0.005,
     ):
         self.model = model
         cfg = controller or ControllerConfig()
@@ -68,7 +72,13 @@ class NodeLoop:
         cfg.actuation_delay = delay * period
         self.sim = SimulatorCore(
             model.params,
-            SimConfig(period=period, actuation_delay_periods=delay, sensors=sensors),
+            SimConfig(
+                period=period,
+                actuation_delay_periods=delay,
+                sensors=sensors,
+                perturb_every=perturb_every,
+                perturb_size=perturb_size,
+            ),
         )
         x0 = traj.apex_state if x0 is None else np.asarray(x0, float)
         self.sim.sim.reset(x0.copy(), None, 0.0)

@@ -11,8 +11,11 @@ from hopper_description.model import EVENT_IMPACT, EVENT_RELEASE, JOINT_NAMES
 from hopper_description.parameters import NAMES, HopperParams, params_from_dict
 from hopper_msgs.msg import HopEvent, HopperParameters
 
-# Event names of the model (and "apex") -> HopEvent codes: the constant of the same name.
-EVENT_CODES = {k: getattr(HopEvent, k.upper()) for k in (*EVENT_IMPACT, *EVENT_RELEASE, "apex")}
+# Event names of the model (and "apex", and the simulator's "perturbation") -> HopEvent
+# codes: the constant of the same name.
+EVENT_CODES = {
+    k: getattr(HopEvent, k.upper()) for k in (*EVENT_IMPACT, *EVENT_RELEASE, "apex", "perturbation")
+}
 EVENT_KINDS = {v: k for k, v in EVENT_CODES.items()}
 
 

@@ -24,7 +24,7 @@ from hopper_description.actuator import OK, ActuatorLimits
 from hopper_description.model import BOTTOM, GROUND, STOP, HopperModel, S, contacts_of
 from hopper_description.parameters import HopperParams, ParameterError
 
-from .hybrid import HybridSimulator, apex_state
+from .hybrid import Event, HybridSimulator, apex_state
 from .sensors import SensorConfig, SensorModel
 
 COUNTERS = (
@@ -153,7 +153,8 @@ class SimulatorCore:
     # -- physics ------------------------------------------------------------------------------
     def step(self) -> list:
         """Advance one control period with the applied force; returns its events
-        (:class:`hopper_sim.hybrid.Event`, true ones)."""
+        (:class:`hopper_sim.hybrid.Event`, true ones, and a "perturbation" when a kick was
+        applied at its apex)."""
         if self._delayed:
             cmd = self._scheduled.pop(self.k, None)
             if cmd is not None:
@@ -166,7 +167,9 @@ class SimulatorCore:
         self.k += 1
         n = sum(1 for e in events if e.kind == "apex")
         if n:
-            self._on_apex(n)
+            kick = self._on_apex(n)
+            if kick is not None:
+                events = [*events, kick]
         return events
 
     def request_perturbation(self, dq, dqd):
@@ -179,7 +182,8 @@ class SimulatorCore:
             raise ValueError(f"dq must be within {PERTURB_MAX} m")
         self._pending_kick = (dq, dqd)
 
-    def _on_apex(self, n: int):
+    def _on_apex(self, n: int) -> Event | None:
+        """Count apexes; apply a due kick (returned as a perturbation event)."""
         self.apexes += n
         c = self.cfg
         kick = None
@@ -188,12 +192,16 @@ class SimulatorCore:
         elif c.perturb_every and self.apexes % c.perturb_every == 0:
             sign = 1.0 if (self.apexes // c.perturb_every) % 2 else -1.0
             kick = (np.array([sign * c.perturb_size, 0.0, 0.0]), np.zeros(3))
-        if kick is not None:
-            x = self.sim.x
-            x[:3] += kick[0]
-            x[3:] += kick[1]
-            x[S.Y] = min(max(x[S.Y], 0.0), self.params.y_stroke)  # stays within its travel
-            self.sim.reset(x, None, self.sim.t)
+        if kick is None:
+            return None
+        before = self.sim.x.copy()
+        x = before.copy()
+        x[:3] += kick[0]
+        x[3:] += kick[1]
+        x[S.Y] = min(max(x[S.Y], 0.0), self.params.y_stroke)  # stays within its travel
+        self.sim.reset(x, None, self.sim.t)
+        d = self.sim.domain
+        return Event(self.sim.t, "perturbation", d, d, before, x.copy(), 0.0, self.sim.hops)
 
     # -- outputs ------------------------------------------------------------------------------
     def _contact_forces(self, domain, x) -> dict[str, float]:

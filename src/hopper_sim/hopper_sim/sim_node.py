@@ -6,7 +6,7 @@ Publishes (relative names):
                     effort [N] (the motor force applied on the mover joint).
                     qos_stream (offered reliable, keep-last 1000).
   ground_truth      hopper_msgs/HopState    true state and domain. qos_stream.
-  ground_truth/events  hopper_msgs/HopEvent  true touchdowns and apexes (exact times and
+  ground_truth/events  hopper_msgs/HopEvent  true touchdowns, apexes and kicks (exact times and
                     states): an evaluation needs no 1 kHz stream for them. qos_events.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
   /clock            rosgraph_msgs/Clock     lockstep mode only.
@@ -207,7 +207,7 @@ class SimulatorNode(Node):
 
     def publish_events(self, events):
         for e in events:
-            if e.kind in ("touchdown", "apex"):
+            if e.kind in ("touchdown", "apex", "perturbation"):
                 self.pub_gt_events.publish(true_event_msg(e, self.core.model))
 
     def publish_state(self):
