@@ -258,6 +258,36 @@ def _root(coef: np.ndarray, lo: float, hi: float) -> float:
     return tau
 
 
+def _contact(kind: str | None) -> str | None:
+    """The contact an impact or release event belongs to (None for others)."""
+    return EVENT_IMPACT.get(kind) or EVENT_RELEASE.get(kind)
+
+
+def _reentry(coef: np.ndarray, h: float, zero: float) -> float | None:
+    """For a guard that starts at zero: 0.0 if it goes negative at once (its first Taylor
+    term above ``zero`` over the step is negative: a contact force that turns tensile from
+    rest, by its second derivative or a later one), else the first time in (0, h] at which it
+    returns to zero after turning positive; None if it stays positive.
+
+    ``coef``: the guard's Taylor coefficients in time. The leading zero terms are divided
+    out, so the root at the start is not found again."""
+    scale = np.abs(coef) * h ** np.arange(len(coef))
+    big = np.flatnonzero(scale[1:] > zero) + 1
+    if not len(big):
+        return None
+    if coef[big[0]] < 0:
+        return 0.0
+    j = int(big[0])
+    ts = np.linspace(0.0, h, 33)[1:]
+    vals = np.polyval(coef[::-1], ts)
+    neg = np.flatnonzero(vals <= 0.0)
+    if not len(neg):
+        return None
+    i = int(neg[0])
+    lo = ts[i - 1] if i > 0 else 0.0
+    return _root(coef[j:], lo, ts[i])
+
+
 def _hermite_dip(g0, g1, d0, d1, h):
     """Steps whose cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
     # p(s) = a s^3 + b s^2 + c s + g0 on s in [0, 1] (time s*h)
@@ -289,15 +319,21 @@ class HybridSimulator:
 
     def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
         x0 = np.array(x0, dtype=float)
+        m = self.model
         # Snap contacts closed to within 1 nm exactly shut (states from an optimizer or a file).
-        x0[:3] = self.model.project(x0[:3], tol=1e-9)
+        x0[:3] = m.project(x0[:3], tol=1e-9)
+        if domain is None:
+            # A closed contact with a velocity into it is the state just before its plastic
+            # impact: apply it (else a locked domain would carry the velocity through the stop).
+            gaps, rates = m.gaps(x0[:3]), m.gap_rates(x0[3:])
+            closing = [c for c in gaps if gaps[c] <= 1e-9 and rates[c] < -1e-12]
+            if closing:
+                domain, x0[3:] = m.impact_domain(x0[:3], x0[3:], closing, 0.0)
         self.t = float(t0)
         self.X = np.zeros(NX)
         self.X[:6], self.X[I1] = x0, 1.0
         self.domain = (
-            self.model.consistent_domain(x0[:3], x0[3:], 0.0, tol=1e-9)
-            if domain is None
-            else Domain(domain)
+            m.consistent_domain(x0[:3], x0[3:], 0.0, tol=1e-9) if domain is None else Domain(domain)
         )
         self.t_touchdown: float | None = None
         self.hops = 0
@@ -481,15 +517,28 @@ class HybridSimulator:
         # starts at exactly zero and turns tensile at once), except the guard that just fired.
         armed = Gs > flow.tol
         at_zero = (np.abs(Gs[0]) <= flow.tol) & (Ds[0] < 0) & flow.is_release
-        if self._just_fired is not None:
-            at_zero &= flow.kinds_arr != self._just_fired
+        just_fired, self._just_fired = self._just_fired, None
+        if just_fired is not None:
+            at_zero &= flow.kinds_arr != just_fired
         armed[0] |= at_zero
-        self._just_fired = None
         cross = armed & (Ge <= 0)
         cand = armed & (Ge > 0) & (Ds < 0) & (De > 0)
         if cand.any():
             ci = np.nonzero(cand)
             cross[ci] = _hermite_dip(Gs[ci], Ge[ci], Ds[ci], De[ci], h)
+        # A gap or contact force that sits at zero (a contact just released or closed, an
+        # impact that left the ground open) is not armed by its sign, yet it may turn positive
+        # and come back within the step (a force reversing each period): find its first
+        # return to zero after it left it.
+        reentry = {}
+        for g_idx in np.flatnonzero((np.abs(Gs[0]) <= flow.tol) & ~armed[0]):
+            if flow.kinds[g_idx] == "apex":
+                continue
+            tau = _reentry(flow.RT[g_idx] @ Xs[0], h, flow.tol[g_idx])
+            if tau is None or (tau == 0.0 and _contact(flow.kinds[g_idx]) == _contact(just_fired)):
+                continue  # the contact that just changed: no instant reversal (no Zeno loop)
+            reentry[int(g_idx)] = tau
+            cross[0, g_idx] = True
         # Jump crossings at grid points (a force guard jumping with u).
         jump = np.zeros_like(cross)
         if K > 1:
@@ -511,7 +560,9 @@ class HybridSimulator:
         best_tau, best_g = None, None
         for g_idx in np.flatnonzero(cross[k_ev]):
             coef = flow.RT[g_idx] @ Xs[k_ev]
-            if Gs[k_ev, g_idx] <= 0:
+            if k_ev == 0 and g_idx in reentry:
+                tau = reentry[g_idx]
+            elif Gs[k_ev, g_idx] <= 0:
                 tau = 0.0
             elif Ge[k_ev, g_idx] <= 0:
                 tau = _root(coef, 0.0, h)
