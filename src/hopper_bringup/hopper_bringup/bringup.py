@@ -27,6 +27,7 @@ import json
 import math
 import os
 import resource
+import signal
 import sys
 import time
 from pathlib import Path
@@ -35,6 +36,7 @@ import rclpy
 from rcl_interfaces.msg import Parameter as ParamMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.signals import SignalHandlerOptions
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
@@ -207,7 +209,12 @@ def main(argv=None) -> int:
     t_run = time.monotonic()
     # The watcher subscribes before any node starts: the simulator does not wait for it, and in
     # lockstep the first apex can come within a second of the start.
-    rclpy.init()
+    # Ctrl-C or SIGTERM ends the run, not the process: the graph is stopped in order and the
+    # summary still printed and written (rclpy's own handler would raise mid-spin).
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    interrupted: list[str] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda num, _f: interrupted.append(signal.Signals(num).name))
     node = rclpy.create_node("hopper_bringup")
     w = Watcher(node, RunEvaluation(a.clearance, switches), evaluate=a.evaluate)
     sup = Supervisor(specs, dict(os.environ, PYTHONUNBUFFERED="1"), node, print)
@@ -222,7 +229,7 @@ def main(argv=None) -> int:
             ok = sup.activate(ready=lambda: bool(estimates))
             node.destroy_subscription(sub)
         t0 = time.monotonic()
-        ok = ok and run(a, node, w, sup, switches, t0)
+        ok = ok and not interrupted and run(a, node, w, sup, switches, t0, interrupted)
     except StartError as e:
         print(f"bringup: {e}", file=sys.stderr)
         ok = False
@@ -262,20 +269,26 @@ def main(argv=None) -> int:
         "exit_codes": codes,
         "forced_exits": sup.forced(),
         "cpu_share": sup.cpu_share,
-        "ok": ok and not sup.failed(),
+        "interrupted": interrupted[0] if interrupted else None,
+        "ok": ok and not sup.failed() and not interrupted,
     }
     print_summary(summary)
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(summary, indent=1, default=_json_default))
+    if interrupted:  # the shell's convention: 128 + the signal's number
+        return 128 + signal.Signals[interrupted[0]].value
     return 0 if summary["ok"] else 1
 
 
-def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float) -> bool:
-    """Spin until the hops are done; switch targets at their hops; False on a dead process
-    or the timeout."""
+def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()) -> bool:
+    """Spin until the hops are done; switch targets at their hops; False on a dead process,
+    the timeout or a stop request (``stop`` non-empty: a signal came)."""
     done = set()
     while w.apexes < a.hops + 1 or w.last_hop < a.hops:
+        if stop:
+            print(f"bringup: {stop[0]}: stopping after {w.apexes} apexes", file=sys.stderr)
+            return False
         rclpy.spin_once(node, timeout_sec=0.1)
         for h, c in switches.items():
             if h not in done and w.last_hop >= h:

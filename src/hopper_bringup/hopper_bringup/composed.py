@@ -65,7 +65,12 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", choices=("sim", "hardware"), default="sim")
     ap.add_argument("--chain", action="store_true", help="the control-loop host (no monitor)")
     a, rest = ap.parse_known_args(argv)
-    cfg = json.loads(a.config)
+    try:
+        cfg = json.loads(a.config)
+    except json.JSONDecodeError as e:
+        ap.error(f"--config is not JSON: {e}")
+    if not isinstance(cfg, dict):
+        ap.error("--config must be a JSON object: role -> parameter overrides")
     robot = ROBOT[a.backend]
     if not a.chain:
         factories = [

@@ -23,7 +23,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from hopper_ros.node_util import init_ros, make_executor, spin_until_shutdown
+from hopper_ros.node_util import (
+    check_command_line,
+    init_ros,
+    make_executor,
+    spin_until_shutdown,
+)
 
 # topic: (ROS type, latched)
 SUITE_TOPICS = {
@@ -115,13 +120,15 @@ def main(argv=None) -> int:
     ap.add_argument("--topics", help="comma-separated subset of the suite's topics")
     ap.add_argument("--counts", type=Path, help="write the counts per topic as JSON")
     a, rest = ap.parse_known_args(argv)
+    check_command_line(rest, ap.format_help())
     topics = [t.strip() for t in a.topics.split(",")] if a.topics else None
     init_ros(rest)
     node = rclpy.create_node("hopper_recorder")
     try:
         rec = Recorder(node, a.out, topics, a.storage)
-    except (FileExistsError, ValueError) as e:
-        print(f"record: {e}", file=sys.stderr)
+    except (OSError, ValueError) as e:  # FileExistsError, a path under a file, /proc, ...
+        print(f"record: cannot record into {a.out}: {e}", file=sys.stderr)
+        node.destroy_node()
         rclpy.try_shutdown()
         return 2
     print(f"record: writing {a.out} ({a.storage}), {len(rec.counts)} topics", flush=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -136,7 +137,13 @@ def _check_value(name: str, value: Any) -> float:
             f"parameter '{name}': expected a number in {spec.unit}, got {value!r} "
             f"({type(value).__name__}); {allowed}"
         )
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond any float (hundreds of digits)
+        raise ParameterError(
+            f"parameter '{name}': an integer of {value.bit_length()} bits is out of range; "
+            f"{allowed}"
+        ) from None
     if not math.isfinite(v):
         raise ParameterError(f"parameter '{name}': value {v} is not finite; {allowed}")
     if not spec.min <= v <= spec.max:
@@ -148,6 +155,9 @@ def params_from_dict(data: dict[str, Any], source: str = "dict") -> HopperParams
     """Validate a complete parameter mapping (every field required, no unknown field)."""
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: expected a mapping of parameters, got {type(data)}")
+    odd = [k for k in data if not isinstance(k, str)]
+    if odd:
+        raise ParameterError(f"{source}: parameter names must be text, got {odd[:5]!r}")
     unknown = sorted(set(data) - set(NAMES) - {"model"})
     if unknown:
         raise ParameterError(
@@ -189,12 +199,48 @@ def load_params(path: str | Path) -> HopperParams:
     """Load and validate a YAML parameter file (flat mapping: ``model`` and every table field)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
         raise ParameterError(f"{path}: cannot read parameter file: {e}") from e
-    except yaml.YAMLError as e:
+    except UnicodeDecodeError as e:
+        raise ParameterError(f"{path}: not a text file (not UTF-8 at byte {e.start})") from None
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
+    except (yaml.YAMLError, ValueError) as e:  # ValueError: an integer of over 4300 digits
         raise ParameterError(f"{path}: not valid YAML: {e}") from e
     return params_from_dict(data, source=str(path))
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML as a parameter file needs it: a key given twice is an error (not "the last
+    wins"), and numbers are read as YAML 1.2 reads them (``7e3`` is 7000.0, not a string)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _value in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                dup = key in seen
+            except TypeError:  # an unhashable key (a list): the mapping refuses it below
+                continue
+            if dup:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} given twice", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)"
+        r"|\.[0-9_]+(?:[eE][-+][0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
+    ),
+    list("-+0123456789."),
+)
 
 
 def config_dir() -> Path:

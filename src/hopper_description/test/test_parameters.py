@@ -136,3 +136,31 @@ def test_single_spring_set_is_the_double_without_the_parallel_spring_and_its_dam
     single, double = default_params("single"), default_params("double")
     assert single.k_p == 0.0 and single.c_p == 0.0
     assert single.as_dict() == {**double.as_dict(), "model": "single", "k_p": 0.0, "c_p": 0.0}
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda t: t.replace("k_s: 7400.0", "k_s: " + "9" * 400), "k_s': an integer of 1329 bits"),
+        (lambda t: t.replace("k_s: 7400.0", "k_s: " + "9" * 5000), "not valid YAML"),
+        (lambda t: t + "\n1: 2\n", "parameter names must be text"),
+        (lambda t: t + "\n[1, 2]: 3\n", "not valid YAML"),
+        (lambda t: t + "\nk_s: 7000.0\n", "key 'k_s' given twice"),
+    ],
+)
+def test_hostile_files_give_a_clear_error(tmp_path, edit, match):
+    text = (config_dir() / "double_spring.yaml").read_text()
+    f = tmp_path / "p.yaml"
+    f.write_text(edit(text))
+    with pytest.raises(ParameterError, match=match):
+        load_params(f)
+
+
+def test_binary_file_and_yaml_1_2_numbers(tmp_path):
+    f = tmp_path / "bin.yaml"
+    f.write_bytes(b"\xff\xfe\x00k_s: 1\n\x80\x81")
+    with pytest.raises(ParameterError, match="not a text file"):
+        load_params(f)
+    text = (config_dir() / "double_spring.yaml").read_text().replace("k_s: 7400.0", "k_s: 7e3")
+    f.write_text(text)
+    assert load_params(f).k_s == 7000.0  # YAML 1.2 reads 7e3 as a number

@@ -9,6 +9,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -193,9 +194,33 @@ def leave_safe(node) -> None:
             print(f"{node.get_name()}: leave_safe failed: {e}", file=sys.stderr, flush=True)
 
 
-def run_nodes(factories, args=None) -> None:
+def check_command_line(args, usage: str) -> None:
+    """Before anything starts: ``-h``/``--help`` prints ``usage`` and exits 0; an argument that
+    is neither a ROS argument (after ``--ros-args``) nor known exits 2 with a message. Nothing
+    joins the graph in either case. ``args``: the command line (None: ``sys.argv``)."""
+    from rclpy.utilities import remove_ros_args
+
+    argv = list(sys.argv if args is None else args)
+    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    user = [a for a in remove_ros_args(args=argv) if a != sys.argv[0]]
+    if not user:
+        return
+    if user[0] in ("-h", "--help"):
+        print(f"usage: {prog} [--ros-args -p NAME:=VALUE ... -r OLD:=NEW ...]\n\n{usage}")
+        raise SystemExit(0)
+    print(
+        f"{prog}: unrecognized arguments: {' '.join(user)} (ROS arguments go after --ros-args; "
+        f"{prog} --help lists the parameters)",
+        file=sys.stderr,
+    )
+    raise SystemExit(2)
+
+
+def run_nodes(factories, args=None, usage: str | None = None) -> None:
     """Create the nodes, spin them on one executor until SIGINT or SIGTERM, then leave each
-    safe and shut down. A node that fails to start ends the process with exit code 2."""
+    safe and shut down. A node that fails to start ends the process with exit code 2.
+    ``usage``: the ``--help`` text (see :func:`check_command_line`)."""
+    check_command_line(args, usage or "")
     init_ros(args)
     nodes = []
     try:
@@ -222,5 +247,7 @@ def run_nodes(factories, args=None) -> None:
 
 
 def run_node(factory, args=None, **kwargs) -> None:
-    """One node in its own process (see :func:`run_nodes`)."""
-    run_nodes([lambda: factory(**kwargs)], args)
+    """One node in its own process (see :func:`run_nodes`); ``--help`` prints the node
+    module's docstring (its topics, services and parameters)."""
+    usage = sys.modules[factory.__module__].__doc__ or factory.__doc__ or ""
+    run_nodes([lambda: factory(**kwargs)], args, usage=usage.strip())

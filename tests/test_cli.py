@@ -1,0 +1,85 @@
+"""Every executable as a user meets it on the command line: ``--help`` prints usage and exits
+without starting anything, an unknown argument is refused, a bad output path or a signal ends
+a command cleanly (no traceback, the bringup still writes its summary)."""
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXECUTABLES = sorted(p for p in (ROOT / "install").glob("*/lib/*/*") if p.is_file())
+NODES = {
+    "sim_node",
+    "estimator_node",
+    "controller_node",
+    "monitor_node",
+    "bridge_node",
+    "composed",
+    "record",
+}
+
+
+def test_every_executable_is_found():
+    names = {p.name for p in EXECUTABLES}
+    assert NODES <= names and {"bringup", "reproduce", "hardware_emulator"} <= names, names
+
+
+@pytest.mark.parametrize("exe", EXECUTABLES, ids=lambda p: p.name)
+def test_help_prints_usage_and_exits_without_starting(exe, ros, ros_env):
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [str(exe), "--help"], env=ros_env, capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "usage" in r.stdout.lower() and "Traceback" not in r.stderr, r.stdout[:500]
+    assert time.monotonic() - t0 < 30
+    # Nothing joined the graph (a node would have stayed: the test's own node sees the rest).
+    names = {n for n, _ns in ros.get_node_names_and_namespaces()} - {ros.get_name()}
+    assert not names, names
+
+
+@pytest.mark.parametrize("name", sorted(NODES))
+def test_unknown_arguments_are_refused(name, ros_env):
+    exe = next(p for p in EXECUTABLES if p.name == name)
+    args = ["--out", "/tmp/unused"] if name == "record" else []
+    r = subprocess.run(
+        [str(exe), *args, "--bogus"], env=ros_env, capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2, (r.stdout[-500:], r.stderr[-500:])
+    assert "unrecognized arguments: --bogus" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_record_into_an_impossible_path_fails_cleanly(tmp_path, ros_env):
+    exe = next(p for p in EXECUTABLES if p.name == "record")
+    (tmp_path / "afile").write_text("x")
+    for out in (tmp_path / "afile" / "bag", Path("/proc/hopper_bag")):
+        r = subprocess.run(
+            [str(exe), "--out", str(out)], env=ros_env, capture_output=True, text=True, timeout=60
+        )
+        assert r.returncode == 2 and "cannot record into" in r.stderr, r.stderr[-1000:]
+        assert "Traceback" not in r.stderr
+
+
+def test_bringup_stops_on_sigterm_and_still_writes_its_summary(tmp_path, ros_env):
+    exe = next(p for p in EXECUTABLES if p.name == "bringup")
+    out = tmp_path / "summary.json"
+    traj = tmp_path / "traj"
+    p = subprocess.Popen(
+        [str(exe), "--hops", "200", "--trajectory-dir", str(traj), "--json", str(out)],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(12.0)  # the graph starts and hops (a few hops at most)
+    p.send_signal(signal.SIGTERM)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 128 + signal.SIGTERM, (stdout[-1500:], stderr[-1500:])
+    assert "Traceback" not in stderr, stderr[-3000:]
+    s = json.loads(out.read_text())
+    assert s["interrupted"] == "SIGTERM" and not s["ok"] and s["hops"], s
+    assert set(s["exit_codes"].values()) <= {0, -2}, s["exit_codes"]  # every node left cleanly
