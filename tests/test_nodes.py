@@ -7,14 +7,15 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rosutil import spin_until
 
-from hopper_msgs.msg import ActuatorCommand, HopState
-from hopper_ros.node_util import qos_best_effort, stamp_to_float
+from hopper_msgs.msg import ActuatorCommand, HopperParameters, HopState
+from hopper_ros.node_util import qos_best_effort, qos_latched, stamp_to_float
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = ROOT / "install/hopper_sim/lib/hopper_sim/sim_node"
@@ -143,7 +144,7 @@ def call(node, srv_type, name, req, timeout=15.0):
     return fut.result()
 
 
-def test_simulator_reset_and_perturb_services(ros_env, ros):
+def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
     from hopper_msgs.srv import Perturb, ResetSimulation
 
     sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0", "min_truth_subscribers:=1")
@@ -172,10 +173,41 @@ def test_simulator_reset_and_perturb_services(ros_env, ros):
             ResetSimulation.Request(apex_clearance=0.2, parameter_file="/nonexistent.yaml"),
         )
         assert not bad.success and "cannot read" in bad.message
+        # Hostile parameter files: refused with the reason, the node lives on unchanged.
+        from hopper_description.parameters import config_dir
+
+        text = (config_dir() / "double_spring.yaml").read_text()
+        hostile = {
+            "big.yaml": text.replace("k_s: 7400.0", "k_s: " + "9" * 400).encode(),
+            "bin.yaml": b"\xff\xfe\x00k_s: 1\n\x80",
+            "keys.yaml": (text + "\n1: 2\n").encode(),
+            "other.yaml": text.replace("k_s: 7400.0", "k_s: 7000.0").encode(),
+        }
+        for name, data in hostile.items():
+            f = tmp_path / name
+            f.write_bytes(data)
+        for name in ("big.yaml", "bin.yaml", "keys.yaml"):
+            req = ResetSimulation.Request(apex_clearance=0.2, parameter_file=str(tmp_path / name))
+            bad = call(ros, ResetSimulation, "reset", req)
+            assert not bad.success and bad.message, (name, bad.message)
+        params = []
+        ros.create_subscription(HopperParameters, "robot_parameters", params.append, qos_latched())
+        assert spin_until(ros, lambda: params)
+        req = ResetSimulation.Request(
+            apex_clearance=5.0, parameter_file=str(tmp_path / "other.yaml")
+        )
+        bad = call(ros, ResetSimulation, "reset", req)  # refused: the parameters stay
+        assert not bad.success and "apex_clearance" in bad.message
+        spin_until(ros, lambda: False, timeout=0.5)
+        assert all(abs(m.k_s - 7400.0) < 1e-9 for m in params), [m.k_s for m in params]
         ok = call(ros, Perturb, "perturb", Perturb.Request(dq=[0.01, 0.0, 0.0], dqd=[0.0] * 3))
         assert ok.success
         nan = call(ros, Perturb, "perturb", Perturb.Request(dq=[math.nan, 0.0, 0.0], dqd=[0.0] * 3))
         assert not nan.success
+        fast = call(ros, Perturb, "perturb", Perturb.Request(dq=[0.0] * 3, dqd=[1e3, 0.0, 0.0]))
+        assert not fast.success and "dqd" in fast.message
+        n = len(truth)
+        assert spin_until(ros, lambda: len(truth) > n + 10)  # still running
     finally:
         assert stop(sim) in (0, -2)
 
@@ -197,6 +229,22 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
                 break
             time.sleep(0.5)
         assert not r.success and "not a readable" in r.message, r.message
+        # Its hash matches, its arrays are empty: refused at load, not at the next apex.
+        made = subprocess.run(
+            [OPTIMIZE, "--model", "double", "--clearance", "0.3", "--out", str(tmp_path / "t")],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert made.returncode == 0, made.stderr
+        d = dict(np.load(tmp_path / "t" / "double_0.30.npz", allow_pickle=False))
+        for k in ("tau", "u", "y_ref", "yd_ref"):
+            d[k] = np.zeros(0)
+        empty = tmp_path / "empty.npz"
+        np.savez(empty, **d)
+        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(empty)))
+        assert not r.success and "at least 2 samples" in r.message, r.message
         # The controller never optimizes: the file comes from the explicit command.
         assert not (tmp_path / "double_0.30.npz").exists()
         made = subprocess.run(

@@ -111,8 +111,64 @@ def load_trajectory(
     path = Path(path)
     try:
         d = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, EOFError) as e:
         raise TrajectoryFileError(f"{path}: not a readable trajectory file: {e}") from e
+    try:
+        tf = _parse(path, d, params, strict)
+    except TrajectoryFileError:
+        raise
+    except (KeyError, ValueError, TypeError, IndexError) as e:
+        raise TrajectoryFileError(f"{path}: malformed trajectory file: {e!r}") from None
+    _validate(path, tf, params)
+    return tf
+
+
+def _validate(path: Path, tf: TrajectoryFile, params: HopperParams | None):
+    """A file is played only if every array is what the controller indexes: the grid from 0,
+    uniform with ``step``, every array of its length and finite, forces within the peak."""
+
+    def bad(what):
+        raise TrajectoryFileError(f"{path}: {what}")
+
+    tau = np.asarray(tf.tau, float)
+    if tau.ndim != 1 or len(tau) < 2:
+        bad(f"tau must hold at least 2 samples, got shape {tau.shape}")
+    if not (np.isfinite(tf.step) and tf.step > 0):
+        bad(f"step {tf.step!r} s is not a positive number")
+    if not np.all(np.isfinite(tau)) or tau[0] != 0.0:
+        bad("tau must be finite and start at 0 s")
+    if np.max(np.abs(np.diff(tau) - tf.step)) > 1e-9:
+        bad(f"tau is not a uniform grid of step {tf.step} s")
+    for name in ("u", "y_ref", "yd_ref"):
+        a = np.asarray(getattr(tf, name), float)
+        if a.shape != tau.shape:
+            bad(f"{name} has shape {a.shape}, tau {tau.shape}")
+        if not np.all(np.isfinite(a)):
+            bad(f"{name} holds a value that is not finite")
+    scalars = {"tau_apex": tf.tau_apex, "hold_force": tf.hold_force, "clearance": tf.clearance}
+    for name, v in scalars.items():
+        if not np.isfinite(v):
+            bad(f"{name} {v!r} is not finite")
+    if not 0.0 <= tf.tau_apex <= tau[-1] or tf.hold_force > 0.0:
+        bad("tau_apex must lie in the profile, hold_force must be a pull (<= 0)")
+    x = np.asarray(tf.apex_state, float)
+    if x.shape != (6,) or not np.all(np.isfinite(x)):
+        bad(f"apex_state must be 6 finite numbers, got shape {x.shape}")
+    for i, ph in enumerate(tf.hop.phases):
+        n = len(ph.u)
+        if n < 2 or ph.x.shape != (n, 6) or not (np.isfinite(ph.duration) and ph.duration > 0):
+            bad(f"phase {i}: needs >= 2 mesh nodes of 6 states and a positive duration")
+        if not (np.all(np.isfinite(ph.x)) and np.all(np.isfinite(ph.u))):
+            bad(f"phase {i}: a value that is not finite")
+    if not tf.hop.phases or not any(ph.domain.stance for ph in tf.hop.phases):
+        bad("the hop has no stance phase")
+    if params is not None:
+        peak = max(float(np.max(np.abs(tf.u))), abs(tf.hold_force))
+        if peak > params.f_peak * (1 + 1e-9):
+            bad(f"a force of {peak:.1f} N exceeds the robot's peak force {params.f_peak:g} N")
+
+
+def _parse(path: Path, d, params: HopperParams | None, strict: bool) -> TrajectoryFile:
     if "format" not in d or str(d["format"]) != FORMAT:
         raise TrajectoryFileError(f"{path}: not a {FORMAT} file")
     if int(d["version"]) != VERSION:
@@ -125,6 +181,11 @@ def load_trajectory(
         if strict:
             raise TrajectoryFileError(msg)
         warnings.warn(msg, ParameterMismatchWarning, stacklevel=2)
+    nodes = [int(n) for n in d["phase_nodes"]]
+    if sum(nodes) != len(d["phase_x"]) or sum(nodes) != len(d["phase_u"]):
+        raise TrajectoryFileError(
+            f"{path}: phase nodes {nodes} do not add up to the {len(d['phase_x'])} mesh states"
+        )
     phases, i = [], 0
     for dom, act, dur, n in zip(
         d["phase_domain"], d["phase_actuated"], d["phase_duration"], d["phase_nodes"], strict=True

@@ -59,3 +59,44 @@ def test_bad_files(tmp_path):
     np.savez(tmp_path / "y.npz", a=1)
     with pytest.raises(TrajectoryFileError, match="not a hopper_trajectory"):
         load_trajectory(tmp_path / "y.npz")
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"tau": np.zeros(0), "u": np.zeros(0), "y_ref": np.zeros(0), "yd_ref": np.zeros(0)},
+         "at least 2 samples"),
+        ({"u": "short"}, "u has shape"),
+        ({"u": "nan"}, "not finite"),
+        ({"u": "big"}, "exceeds the robot's peak force"),
+        ({"tau": "shuffled"}, "uniform grid"),
+        ({"hold_force": 5.0}, "pull"),
+        ({"phase_nodes": "wrong"}, "phase"),
+        ({"apex_state": np.zeros(3)}, "apex_state"),
+    ],
+)  # fmt: skip
+def test_a_file_with_matching_hash_but_broken_arrays_is_refused(saved, tmp_path, change, match):
+    """The hash matching is not enough: a file whose arrays the controller cannot index (or
+    whose force the actuator cannot give) is refused at load, before it could play."""
+    path, _hop, model = saved
+    d = dict(np.load(path, allow_pickle=False))
+    for k, v in change.items():
+        if isinstance(v, str):
+            a = d[k].copy()
+            if v == "short":
+                a = a[:-3]
+            elif v == "nan":
+                a[len(a) // 2] = np.nan
+            elif v == "big":
+                a[len(a) // 2] = 2 * model.params.f_peak
+            elif v == "shuffled":
+                a[[3, 4]] = a[[4, 3]]
+            elif v == "wrong":
+                a[0] += 5
+            d[k] = a
+        else:
+            d[k] = v
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **d)
+    with pytest.raises(TrajectoryFileError, match=match):
+        load_trajectory(bad, model.params)

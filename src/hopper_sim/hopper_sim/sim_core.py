@@ -41,6 +41,7 @@ COUNTERS = (
     "cmd_missing",
 )
 PERTURB_MAX = 0.1  # [m] largest position kick a caller may ask for
+PERTURB_MAX_VELOCITY = 1.0  # [m/s] largest velocity kick
 
 
 @dataclass
@@ -83,8 +84,10 @@ class SimulatorCore:
     # -- set-up -------------------------------------------------------------------------------
     def load(self, params: HopperParams, clearance: float):
         """(Re)start at rest at an apex of ``clearance`` [m], with these parameters."""
-        if not 0.0 <= clearance <= 1.0:
-            raise ParameterError(f"apex_clearance {clearance} m outside [0, 1] m")
+        if not (isinstance(clearance, (int, float)) and 0.0 <= clearance <= 1.0):
+            raise ParameterError(f"apex_clearance {clearance!r} m outside [0, 1] m")
+        # Everything checked above: from here on nothing fails, so a refused load leaves the
+        # robot as it was (its parameters, state and sensors).
         self.params = params
         self.model = HopperModel(params)
         self._force_rows: dict = {}  # domain -> contact force rows on (x, u, du/dt, 1)
@@ -95,6 +98,8 @@ class SimulatorCore:
         self.k = 0  # samples since the start
         self.force = 0.0  # [N] applied
         self.apexes = 0
+        if hasattr(self, "sensors"):  # a reload: the encoders of the new parameters
+            self.sensors = SensorModel(params, self.cfg.sensors)
 
     @property
     def t(self) -> float:
@@ -179,7 +184,9 @@ class SimulatorCore:
         if not (np.all(np.isfinite(dq)) and np.all(np.isfinite(dqd))):
             raise ValueError("dq and dqd must be finite")
         if np.abs(dq).max() > PERTURB_MAX:
-            raise ValueError(f"dq must be within {PERTURB_MAX} m")
+            raise ValueError(f"dq must be within +-{PERTURB_MAX} m, got {dq.tolist()}")
+        if np.abs(dqd).max() > PERTURB_MAX_VELOCITY:
+            raise ValueError(f"dqd must be within +-{PERTURB_MAX_VELOCITY} m/s, got {dqd.tolist()}")
         self._pending_kick = (dq, dqd)
 
     def _on_apex(self, n: int) -> Event | None:
@@ -199,6 +206,7 @@ class SimulatorCore:
         x[:3] += kick[0]
         x[3:] += kick[1]
         x[S.Y] = min(max(x[S.Y], 0.0), self.params.y_stroke)  # stays within its travel
+        x[S.Z_B] += max(0.0, -self.model.foot_height(x[:3]))  # and the foot above the ground
         self.sim.reset(x, None, self.sim.t)
         d = self.sim.domain
         return Event(self.sim.t, "perturbation", d, d, before, x.copy(), 0.0, self.sim.hops)

@@ -248,6 +248,8 @@ class SimulatorNode(Node):
                 self.publish_state()
         except ParameterError as e:
             resp.success, resp.message = False, str(e)
+        except Exception as e:  # a request never ends the node: refused, nothing changed
+            resp.success, resp.message = False, f"reset refused: {type(e).__name__}: {e}"
         return resp
 
     def on_perturb(self, req, resp):

@@ -57,6 +57,8 @@ def test_requested_perturbation_acts_at_the_next_apex_only():
         c.request_perturbation([math.nan, 0, 0], [0, 0, 0])
     with pytest.raises(ValueError, match=r"0\.1 m"):
         c.request_perturbation([0.2, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError, match=r"dqd must be within \+-1\.0 m/s"):
+        c.request_perturbation([0, 0, 0], [1e3, 0, 0])  # once sent the body 1.5 km up
     c.request_perturbation([0.01, 0, 0], [0, 0, 0])
     ref = core(clearance=0.3)  # the same run without the kick
     apexes = 0
@@ -104,3 +106,28 @@ def test_real_time_command_acts_at_its_period_and_late_ones_are_counted():
     c.step()  # period 3: no answer came for it, the previous holds
     assert c.force == -20.0 and c.counters["cmd_missing"] == 1
     assert c.sample_index(c.t + 1e-6) == c.k
+
+
+def test_a_refused_reset_changes_nothing():
+    c = core(clearance=0.3)
+    before = c.params
+    other = before.replace(k_s=7000.0)
+    for _ in range(50):
+        c.step()
+    t, x = c.t, c.sim.x.copy()
+    for bad in (5.0, -0.1, float("nan")):
+        with pytest.raises(ParameterError, match="apex_clearance"):
+            c.load(other, bad)
+    assert c.params is before and c.t == t and np.array_equal(c.sim.x, x)
+    c.load(other, 0.2)  # an accepted one takes everything, the encoders too
+    assert c.params is other and c.sensors.resolution[0] == other.enc_body_resolution
+
+
+def test_a_kick_below_the_ground_keeps_the_foot_on_it():
+    c = core(clearance=0.02)
+    c.request_perturbation([-0.1, 0, 0], [0, 0, 0])
+    for _ in range(2000):
+        c.command(-5.0)
+        if any(e.kind == "perturbation" for e in c.step()):
+            break
+    assert c.model.foot_height(c.sim.x[:3]) >= -1e-12
