@@ -153,3 +153,78 @@ def test_existing_bag_directory_is_refused(ros_env, tmp_path):
         timeout=60,
     )
     assert r.returncode == 2 and "exists" in r.stderr
+
+
+def test_a_killed_recorder_leaves_a_bag_that_is_reindexed_and_analyzed(ros_env, ros, tmp_path):
+    """SIGKILL: no chance to finish the file. What came more than a flush period (0.5 s)
+    before the kill is on disk; ``record --reindex`` finishes the bag, and ``analyze_bag``
+    does it by itself."""
+    from sensor_msgs.msg import JointState
+
+    from hopper_ros.node_util import qos_stream
+
+    bag = tmp_path / "killed"
+    rec = subprocess.Popen(
+        [str(RECORD), "--out", str(bag), "--topics", "joint_states,hop_state"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert rec.stdout.readline().startswith("record: writing")
+    pub = ros.create_publisher(JointState, "joint_states", qos_stream())
+    deadline = time.monotonic() + 20
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    rate, seconds = 500, 6.0
+    t0 = time.monotonic()
+    sent = 0
+    while time.monotonic() - t0 < seconds:
+        m = JointState()
+        m.name = ["z_b", "y", "delta"]
+        m.position = [float(sent), 0.0, 0.0]
+        pub.publish(m)
+        sent += 1
+        time.sleep(max(0.0, t0 + sent / rate - time.monotonic()))
+    rec.send_signal(signal.SIGKILL)  # while the stream still runs
+    rec.wait(timeout=10)
+    assert not (bag / "metadata.yaml").exists()
+    r = subprocess.run(
+        [str(RECORD), "--reindex", "--out", str(bag)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    with Reader(bag) as rd:
+        got = sum(c.msgcount for c in rd.connections if c.topic == "/joint_states")
+        ts = hopper_typestore()
+        conns = [c for c in rd.connections if c.topic == "/joint_states"]
+        first = [
+            ts.deserialize_cdr(raw, c.msgtype).position[0] for c, _t, raw in rd.messages(conns)
+        ]
+    # At most about one second lost (the flush period and the time to the kill).
+    assert got >= sent - rate * 1.0, (got, sent)
+    assert first == sorted(first) and first[0] < rate  # in order, from the start
+    # analyze_bag finishes such a bag by itself.
+    bag2 = tmp_path / "killed2"
+    rec2 = subprocess.Popen(
+        [str(RECORD), "--out", str(bag2), "--topics", "joint_states,hop_state"],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert rec2.stdout.readline().startswith("record: writing")
+    time.sleep(1.5)
+    rec2.send_signal(signal.SIGKILL)
+    rec2.wait(timeout=10)
+    r = subprocess.run(
+        [str(ANALYZE), "--bag", str(bag2), "--out", str(tmp_path / "rep")],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "reindexed" in r.stdout, r.stdout + r.stderr
+    assert (bag2 / "metadata.yaml").exists()
+    assert "Traceback" not in r.stderr  # no hop_state in it: a clear error, not a crash

@@ -31,7 +31,7 @@ from hopper_ros.ros_conversions import EVENT_KINDS, params_from_msg
 from hopper_sim.hybrid import apex_state
 
 from .evaluation import RunEvaluation
-from .record import hopper_typestore
+from .record import hopper_typestore, reindex
 
 NAN = float("nan")
 
@@ -45,6 +45,14 @@ def stamp(h) -> float:
 
 
 def read_bag(path: Path) -> dict:
+    path = Path(path)
+    if path.is_dir() and not (path / "metadata.yaml").exists() and list(path.glob("*.mcap")):
+        # A recorder killed without warning: finish the bag first (record --reindex).
+        try:
+            counts = reindex(path)
+        except (OSError, ValueError) as e:
+            raise BagError(f"{path}: incomplete bag that cannot be reindexed ({e})") from e
+        print(f"analyze_bag: {path} was not finished: reindexed, {sum(counts.values())} messages")
     ts = hopper_typestore()
     wanted = {
         "/hop_events",

@@ -8,12 +8,15 @@ mcap Python reader) decode it. Subscriptions are raw: the serialized CDR bytes a
 received, with no decode/encode on the hot path. Transient-local topics (robot_parameters,
 poincare) are subscribed transient-local so the latched messages are kept. SIGINT or SIGTERM
 finalize a readable bag; counts per topic are printed (and written as JSON with --counts).
+What came is put on disk every ``--flush-period`` (0.5 s): a recorder killed without warning
+leaves a bag that ``record --reindex --out BAG`` (or ``analyze_bag``) finishes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -109,8 +112,77 @@ class Recorder:
 
         return on_raw
 
+    def flush(self):
+        """Put what came so far on disk (MCAP): the pending chunk is closed and the file
+        flushed, so a recorder killed without warning (SIGKILL, power) loses at most one
+        flush period; :func:`reindex` then rebuilds the summary and metadata.yaml.
+        (The rosbags MCAP writer otherwise closes a chunk per MiB: tens of seconds here.)"""
+        st = self.writer.storage
+        chunk = getattr(st, "chunk", None)
+        if chunk is None:  # sqlite3 commits by itself
+            return
+        if chunk.bio.tell():
+            st.close_chunk()
+        st.bio.flush()
+
     def close(self):
         self.writer.close()
+
+
+def reindex(bag: Path) -> dict[str, int]:
+    """Rebuild an MCAP bag whose recorder died before closing it (no summary, no
+    metadata.yaml), in the manner of ``ros2 bag reindex``: every complete record is read in
+    order, up to the first incomplete one, and written again as a finished bag in place.
+    Returns the messages recovered per topic. Raises ValueError if ``bag`` is not such a bag."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    bag = Path(bag)
+    if (bag / "metadata.yaml").exists():
+        raise ValueError(f"{bag} has its metadata.yaml: nothing to reindex")
+    files = sorted(bag.glob("*.mcap"))
+    if len(files) != 1:
+        raise ValueError(f"{bag}: expected one .mcap file, found {len(files)}")
+    src = files[0]
+    tmp = bag.parent / f".{bag.name}.reindex"
+    if tmp.exists():  # an interrupted reindex before
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    out = tmp / bag.name
+    ts = hopper_typestore()
+    writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    schemas, channels, conns, counts = {}, {}, {}, {}
+    try:
+        with open(src, "rb") as f:
+            try:
+                for rec in StreamReader(f).records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = rec
+                    elif isinstance(rec, Message) and rec.channel_id in channels:
+                        ch = channels[rec.channel_id]
+                        if ch.id not in conns:
+                            msgtype = schemas[ch.schema_id].name
+                            if msgtype not in ts.fielddefs:
+                                text = schemas[ch.schema_id].data.decode()
+                                ts.register(get_types_from_msg(text, msgtype))
+                            conns[ch.id] = writer.add_connection(ch.topic, msgtype, typestore=ts)
+                            counts[ch.topic] = 0
+                        writer.write(conns[ch.id], rec.log_time, rec.data)
+                        counts[ch.topic] += 1
+            except (McapError, EOFError, ValueError, KeyError, OSError):
+                pass  # the first incomplete record: the end of what was on disk
+    finally:
+        writer.close()
+    src.unlink()
+    (out / f"{bag.name}.mcap").rename(bag / f"{bag.name}.mcap")
+    (out / "metadata.yaml").rename(bag / "metadata.yaml")
+    out.rmdir()
+    tmp.rmdir()
+    return counts
 
 
 def main(argv=None) -> int:
@@ -119,8 +191,23 @@ def main(argv=None) -> int:
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     ap.add_argument("--topics", help="comma-separated subset of the suite's topics")
     ap.add_argument("--counts", type=Path, help="write the counts per topic as JSON")
+    ap.add_argument(
+        "--reindex",
+        action="store_true",
+        help="rebuild the bag --out whose recorder was killed (no metadata.yaml), then exit",
+    )
+    ap.add_argument("--flush-period", type=float, default=0.5, help="MCAP flush period [s]")
     a, rest = ap.parse_known_args(argv)
     check_command_line(rest, ap.format_help())
+    if a.reindex:
+        try:
+            counts = reindex(a.out)
+        except (OSError, ValueError) as e:
+            print(f"record: cannot reindex {a.out}: {e}", file=sys.stderr)
+            return 2
+        for t, n in sorted(counts.items()):
+            print(f"record: {t}: {n} recovered")
+        return 0
     topics = [t.strip() for t in a.topics.split(",")] if a.topics else None
     init_ros(rest)
     node = rclpy.create_node("hopper_recorder")
@@ -131,6 +218,7 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    node.create_timer(max(0.05, a.flush_period), rec.flush)
     print(f"record: writing {a.out} ({a.storage}), {len(rec.counts)} topics", flush=True)
     ex = make_executor()
     ex.add_node(node)

@@ -23,6 +23,7 @@ import signal
 import socket
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -107,13 +108,15 @@ class Board:
         self.delayed = False  # the newest command came with a delay (real-time schedule)
         self._late_seq = -(2**31)  # sequence of the newest period this board started late
         self._delay = 0  # the newest command's delay [periods]
-        self.applied: list[int] = []  # every setpoint applied [mA] (tests check the limits)
-        self.apexes: list[dict] = []
+        # The newest setpoints applied [mA] (tests check the limits), bounded like the
+        # latencies: a board that runs for hours keeps its memory flat.
+        self.applied: deque[int] = deque(maxlen=100_000)
+        self.apexes: deque[dict] = deque(maxlen=10_000)  # the newest true apexes
         self.truth_log = None  # an open text file: true apexes as JSON lines
         self.watchdog_tripped = False
         self.last_echo = -1  # sensor sequence the newest applied command answered
         self.sent_at: dict[int, float] = {}  # sensor sequence -> wall time it was sampled
-        self.latencies: list[float] = []  # sample -> its answer applied here [s]
+        self.latencies: deque[float] = deque(maxlen=100_000)  # sample -> its answer here [s]
         # Hold the robot at its starting apex until the driver is first enabled (as a user holds
         # it before releasing it), so that a run starts when the graph is ready.
         self.hold = False

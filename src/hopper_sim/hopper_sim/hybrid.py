@@ -315,6 +315,9 @@ class HybridSimulator:
     def __init__(self, model: HopperModel, x0, domain: Domain | None = None, t0: float = 0.0):
         self.model = model
         self._flows: dict[tuple, _Flow] = {}
+        # Events kept (None: all, for a batch run's trajectory); a long-running simulator
+        # (the node) keeps the newest few only: :meth:`advance` returns each period's own.
+        self.max_events: int | None = None
         self.reset(x0, domain, t0)
 
     def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
@@ -384,8 +387,13 @@ class HybridSimulator:
         while t_end - self.t > 1e-12:
             length = t_end - self.t
             full = abs(length - period) < 1e-12  # cached exponential of the full period
+            if full:
+                length = period  # the one cache key of the period, not a float near it
             self._segment(length, np.array([u]), np.zeros(1), 0.0, 0.0, record, chunk=full)
-        return self.events[n_ev:]
+        new = self.events[n_ev:]
+        if self.max_events is not None and len(self.events) > self.max_events:
+            del self.events[: len(self.events) - self.max_events]
+        return new
 
     def _fast_period(self, u: float, h: float, record: bool) -> bool:
         """One full period with nothing near a guard: a single cached exponential (the common

@@ -95,6 +95,7 @@ class SimulatorCore:
         self._X[8] = 1.0
         self.limits = ActuatorLimits(params)
         self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
+        self.sim.max_events = 100  # memory stays flat over any number of hops
         self.k = 0  # samples since the start
         self.force = 0.0  # [N] applied
         self.apexes = 0

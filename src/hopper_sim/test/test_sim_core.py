@@ -131,3 +131,19 @@ def test_a_kick_below_the_ground_keeps_the_foot_on_it():
         if any(e.kind == "perturbation" for e in c.step()):
             break
     assert c.model.foot_height(c.sim.x[:3]) >= -1e-12
+
+
+def test_memory_stays_flat_over_many_hops():
+    """The simulator behind the node keeps the newest events only, and one cached table per
+    step length: the same 1 ms period after an event is the same cache key."""
+    c = core(clearance=0.3)
+    seen = 0
+    for k in range(6000):  # the peak force reversing each period: hundreds of events
+        c.command(450.0 if k % 2 else -450.0)
+        seen += len(c.step())
+    assert seen > 150 and len(c.sim.events) <= 100, seen
+    for flow in c.sim._flows.values():
+        assert len(flow._chunks) <= 2 and len(flow._steps) <= 2, (
+            flow._chunks.keys(),
+            flow._steps.keys(),
+        )
