@@ -386,7 +386,31 @@ def test_lifecycle_gates_actuation(ros_env, ros):
         assert off and all(p.current_ma == 0 and not p.flags & C_ENABLE for p in off)
         assert change(Transition.TRANSITION_ACTIVATE)
         assert drive(0.3)[-1].current_ma == 5000
-        proc.send_signal(signal.SIGINT)  # shutdown from the active state
+        # The bridge's port is its own: nobody binds it beside the bridge to take its frames.
+        import socket
+
+        thief = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        thief.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        with pytest.raises(OSError):
+            thief.bind(("127.0.0.1", board.bridge[1]))
+        thief.close()
+        # Cleanup and configure again while commands keep arriving: the node lives on (a
+        # command queued before the cleanup finds no link and is dropped).
+        assert change(Transition.TRANSITION_DEACTIVATE)
+        for _ in range(3):
+            flood = ros.create_timer(0.0005, lambda: pub.publish(command(100.0)))
+            assert change(Transition.TRANSITION_CLEANUP)
+            spin_until(ros, lambda: False, 0.3)
+            assert change(Transition.TRANSITION_CONFIGURE)
+            ros.destroy_timer(flood)
+            assert proc.poll() is None
+        assert change(Transition.TRANSITION_ACTIVATE)
+        assert drive(0.3)[-1].current_ma == 5000
+        flood = ros.create_timer(0.0005, lambda: pub.publish(command(100.0)))
+        proc.send_signal(signal.SIGINT)  # shutdown from the active state, under load
+        while proc.poll() is None:
+            rclpy.spin_once(ros, timeout_sec=0.01)
+        ros.destroy_timer(flood)
         assert proc.wait(10) == 0
         time.sleep(0.1)
         last = board.frames[-1][1]

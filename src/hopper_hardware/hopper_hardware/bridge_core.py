@@ -235,7 +235,9 @@ class BridgeCore:
         self.limits.hold(self.cal.force_of(current_ma), now)  # the winding heats with what is sent
         self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
-        flags = (C_ENABLE if self.active else 0) | (C_SAFE if safe else 0)
+        # A lost link disables the driver (zero current with the driver enabled still holds
+        # the winding in the loop; disabled is the safer state for a robot out of reach).
+        flags = (C_ENABLE if self.active and self.link_ok else 0) | (C_SAFE if safe else 0)
         if safe or echo is None:
             echo = self._rx_seq or 0
         delay = 0 if safe else self.cfg.actuation_delay_periods

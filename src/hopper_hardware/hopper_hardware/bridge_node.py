@@ -21,7 +21,8 @@ Subscribes:
   actuator/command  hopper_msgs/ActuatorCommand   best effort; MODE_DISABLED sends zero; the
                     command's stamp names the sample it answers (not subscribed when a control
                     chain runs in this process: the chain answers every sample directly).
-Parameters: model, parameter_file, peer_host, peer_port, local_port, watchdog_timeout [s],
+Parameters: model, parameter_file, peer_host, peer_port, local_host, local_port,
+  watchdog_timeout [s],
   link_timeout [s], spring_sensor, actuation_delay_periods (the board applies the answer to
   sample k at the start of period k + this; 0 = at once), autostart (configure + activate).
 """
@@ -70,6 +71,9 @@ class BridgeNode(LifecycleNode):
         self.peer_host = declare(self, "peer_host", "127.0.0.1", "the board's IPv4 address")
         self.peer_port = declare(self, "peer_port", 27000, "the board's UDP port", (1, 65535))
         self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
+        self.local_host = declare(
+            self, "local_host", "127.0.0.1", "address this bridge binds (the board's network)"
+        )
         self.watchdog = declare(
             self, "watchdog_timeout", 0.02, "zero current after [s] without commands", (1e-3, 1.0)
         )
@@ -125,11 +129,13 @@ class BridgeNode(LifecycleNode):
         )
         self.core = BridgeCore(params, cfg)
         try:
+            # The configured address only and no SO_REUSEADDR: another process cannot bind
+            # the same port next to the bridge and take its sensor frames.
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self.sock.bind(("0.0.0.0", self.local_port))
+            self.sock.bind((self.local_host, self.local_port))
         except OSError as e:
-            self.get_logger().error(f"cannot open udp/{self.local_port}: {e}")
+            self.get_logger().error(f"cannot open udp {self.local_host}:{self.local_port}: {e}")
+            self.sock = None
             return TransitionCallbackReturn.FAILURE
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
         self.pub_par = self.create_publisher(
@@ -178,12 +184,14 @@ class BridgeNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _safe_state(self):
-        if self.core is None or self.sock is None:
-            return
         with self._lock:
-            frame = self.core.safe_frame(self._now())
+            core = self.core
+            if core is None or self.sock is None:
+                return
+            frame = core.safe_frame(self._now())
+            peer = (core.cfg.peer_host, core.cfg.peer_port)
         for _ in range(3):  # UDP: say it more than once
-            self._send(frame)
+            self._send(frame, peer)
             time.sleep(0.001)
 
     @property
@@ -211,22 +219,24 @@ class BridgeNode(LifecycleNode):
         for p in self._pubs:
             self.destroy_publisher(p)
         self._pubs = []
-        if self.sock is not None:
-            self.sock.close()
-            self.sock = None
-        self.core = None
+        with self._lock:  # callbacks still queued see no core and return
+            if self.sock is not None:
+                self.sock.close()
+                self.sock = None
+            self.core = None
 
     # -- data path --------------------------------------------------------------------------
     def _now(self) -> float:
         return time.monotonic()
 
-    def _send(self, frame: bytes | None):
-        if frame is None or self.sock is None:
+    def _send(self, frame: bytes | None, peer=None):
+        sock = self.sock
+        if frame is None or sock is None or peer is None:
             return
         try:
-            self.sock.sendto(frame, (self.core.cfg.peer_host, self.core.cfg.peer_port))
+            sock.sendto(frame, peer)
         except OSError:
-            pass  # board not there: the link monitor reports it
+            pass  # board not there (or the socket just closed): the link monitor reports it
 
     def _receive_loop(self):
         """Sensor frames are published as they arrive (no executor hop: less latency)."""
@@ -253,7 +263,8 @@ class BridgeNode(LifecycleNode):
                 continue
             now = self._now()
             with self._lock:
-                sample = self.core.receive(data, addr, now)
+                core = self.core
+                sample = None if core is None else core.receive(data, addr, now)
             if sample is None:
                 continue
             if not (math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1])):
@@ -270,8 +281,12 @@ class BridgeNode(LifecycleNode):
             return
         force = cmd.force if cmd.enabled else 0.0
         with self._lock:
-            frame = self.core.command(force, self._now(), False, answers=sample.stamp)
-        self._send(frame)
+            core = self.core
+            if core is None:
+                return
+            frame = core.command(force, self._now(), False, answers=sample.stamp)
+            peer = (core.cfg.peer_host, core.cfg.peer_port)
+        self._send(frame, peer)
         done = self._now()
         self.timing.record(arrived - sample.stamp, done - arrived)
         self.timing.collect_if_slack(1e-3 - (done - arrived))
@@ -281,13 +296,21 @@ class BridgeNode(LifecycleNode):
         safe = msg.source == ActuatorCommand.SOURCE_SAFE
         answers = stamp_to_float(msg.header.stamp) - self._wall_minus_mono
         with self._lock:
-            frame = self.core.command(force, self._now(), safe, answers=answers)
-        self._send(frame)
+            core = self.core
+            if core is None:  # a command queued before cleanup or shutdown: nothing to drive
+                return
+            frame = core.command(force, self._now(), safe, answers=answers)
+            peer = (core.cfg.peer_host, core.cfg.peer_port)
+        self._send(frame, peer)
 
     def on_tick(self):
         with self._lock:
-            frame = self.core.tick(self._now())
-        self._send(frame)
+            core = self.core
+            if core is None:
+                return
+            frame = core.tick(self._now())
+            peer = (core.cfg.peer_host, core.cfg.peer_port)
+        self._send(frame, peer)
 
     def publish_diagnostics(self):
         with self._lock:

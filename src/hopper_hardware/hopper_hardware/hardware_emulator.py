@@ -230,8 +230,8 @@ class Link:
     """UDP socket with the fault injector between the board and the bridge."""
 
     def __init__(self, port: int, bridge: tuple[str, int], faults: Faults):
+        # No SO_REUSEADDR: nobody else can bind the board's port and take the commands.
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1" if bridge[0] == "127.0.0.1" else "0.0.0.0", port))
         self.sock.setblocking(False)
         self.bridge = bridge
@@ -288,7 +288,7 @@ class Link:
             if f.cut(t_run):
                 c["cut"] += 1
                 continue
-            if addr[1] != self.bridge[1]:
+            if (addr[0], addr[1]) != (self.bridge[0], self.bridge[1]):  # only the bridge
                 c["rx_foreign"] += 1
                 continue
             c["rx"] += 1
