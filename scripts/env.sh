@@ -13,6 +13,8 @@ export AMENT_PREFIX_PATH="$_hopper_root/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX
 export CMAKE_PREFIX_PATH="$_hopper_root/.venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_VERSION=2 ROS_PYTHON_VERSION=3
+export ROS_DISTRO="${ROS_DISTRO:-kilted}"  # the distribution of the wheels (ros2 doctor checks it)
 # colcon's setup scripts reference unset variables; relax nounset while sourcing them.
 _hopper_u="$-"; set +u
 # shellcheck disable=SC1091

@@ -78,6 +78,21 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     assert run_hops == bag_hops[first : first + len(run_hops)]
     assert per_topic["/robot_parameters"] == 1 and per_topic["/poincare"] >= hops - 2
 
+    # The metadata says what was offered (a player latches what was latched) and the distro.
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["ros_distro"] == "kilted"
+    offered = {}
+    for t in meta["topics_with_message_count"]:
+        q = t["topic_metadata"]["offered_qos_profiles"]
+        q = yaml.safe_load(q) if isinstance(q, str) else q
+        assert q, t
+        offered[t["topic_metadata"]["name"]] = q[0]["durability"]
+    for topic in ("/robot_parameters", "/hop_events", "/ground_truth/events", "/poincare"):
+        assert offered[topic] in (1, "transient_local"), (topic, offered[topic])
+    assert offered["/joint_states"] in (2, "volatile")
+
     # rosbags reads it back with the registered custom types.
     ts = hopper_typestore()
     with Reader(bag) as rd:

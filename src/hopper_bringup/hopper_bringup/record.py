@@ -33,19 +33,54 @@ from hopper_ros.node_util import (
     spin_until_shutdown,
 )
 
-# topic: (ROS type, latched)
+# topic: (ROS type, how its publishers offer it: stream | events | latched | default)
 SUITE_TOPICS = {
-    "joint_states": ("sensor_msgs/msg/JointState", False),
-    "ground_truth": ("hopper_msgs/msg/HopState", False),
-    "ground_truth/events": ("hopper_msgs/msg/HopEvent", False),
-    "actuator/command": ("hopper_msgs/msg/ActuatorCommand", False),
-    "hop_state": ("hopper_msgs/msg/HopState", False),
-    "hop_events": ("hopper_msgs/msg/HopEvent", False),
-    "robot_parameters": ("hopper_msgs/msg/HopperParameters", True),
-    "poincare": ("hopper_msgs/msg/PoincareReport", True),
-    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", False),
-    "/clock": ("rosgraph_msgs/msg/Clock", False),
+    "joint_states": ("sensor_msgs/msg/JointState", "stream"),
+    "ground_truth": ("hopper_msgs/msg/HopState", "stream"),
+    "ground_truth/events": ("hopper_msgs/msg/HopEvent", "events"),
+    "actuator/command": ("hopper_msgs/msg/ActuatorCommand", "stream"),
+    "hop_state": ("hopper_msgs/msg/HopState", "stream"),
+    "hop_events": ("hopper_msgs/msg/HopEvent", "events"),
+    "robot_parameters": ("hopper_msgs/msg/HopperParameters", "latched"),
+    "poincare": ("hopper_msgs/msg/PoincareReport", "latched"),
+    "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "default"),
+    "/clock": ("rosgraph_msgs/msg/Clock", "default"),
 }
+# The publishers' profiles (hopper_ros.node_util: qos_stream, qos_events, qos_latched; depth 10
+# for the rest): what the recorder subscribes with (deeper for streams, to ride out a hiccup)
+# and what the bag's metadata says was offered, so that a player latches what was latched.
+OFFERED = {  # kind: (depth, transient local)
+    "stream": (1000, False),
+    "events": (200, True),
+    "latched": (1, True),
+    "default": (10, False),
+}
+
+
+def offered_qos(kind: str):
+    """The rosbags QoS record of a publisher profile (for offered_qos_profiles)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    depth, latched = OFFERED[kind]
+    infinite = QosTime(9223372036, 854775807)  # rosbag2's "not set"
+    return Qos(
+        QosHistory.KEEP_LAST,
+        depth,
+        QosReliability.RELIABLE,
+        QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE,
+        infinite,
+        infinite,
+        QosLiveliness.AUTOMATIC,
+        infinite,
+        False,
+    )
 
 
 def hopper_typestore():
@@ -84,13 +119,18 @@ class Recorder:
         for topic in topics or SUITE_TOPICS:
             if topic not in SUITE_TOPICS:
                 raise ValueError(f"unknown topic {topic!r}; known: {sorted(SUITE_TOPICS)}")
-            ros_type, latched = SUITE_TOPICS[topic]
+            ros_type, kind = SUITE_TOPICS[topic]
             name = node.resolve_topic_name(topic)
-            conn = self.writer.add_connection(name, ros_type, typestore=self.typestore)
+            conn = self.writer.add_connection(
+                name, ros_type, typestore=self.typestore, offered_qos_profiles=[offered_qos(kind)]
+            )
+            depth, latched = OFFERED[kind]
             qos = QoSProfile(
-                depth=1 if latched else 5000,
+                depth=5000 if kind == "stream" else depth,
                 history=HistoryPolicy.KEEP_LAST,
-                reliability=ReliabilityPolicy.RELIABLE,  # the streams offer reliable (qos_stream)
+                reliability=ReliabilityPolicy.RELIABLE,  # every publisher offers reliable
+                # Transient local where offered: events and latched messages published before
+                # the recorder joined are kept too.
                 durability=DurabilityPolicy.TRANSIENT_LOCAL
                 if latched
                 else DurabilityPolicy.VOLATILE,
@@ -127,6 +167,17 @@ class Recorder:
 
     def close(self):
         self.writer.close()
+        _set_distro(self.writer.path / "metadata.yaml")
+
+
+def _set_distro(metadata: Path):
+    """The ROS distribution the bag was recorded with (rosbags writes its own name there)."""
+    import os
+
+    if metadata.exists():
+        text = metadata.read_text()
+        distro = os.environ.get("ROS_DISTRO", "kilted")
+        metadata.write_text(text.replace("ros_distro: rosbags", f"ros_distro: {distro}"))
 
 
 def reindex(bag: Path) -> dict[str, int]:
@@ -169,7 +220,15 @@ def reindex(bag: Path) -> dict[str, int]:
                             if msgtype not in ts.fielddefs:
                                 text = schemas[ch.schema_id].data.decode()
                                 ts.register(get_types_from_msg(text, msgtype))
-                            conns[ch.id] = writer.add_connection(ch.topic, msgtype, typestore=ts)
+                            kind = SUITE_TOPICS.get(
+                                ch.topic.lstrip("/"), SUITE_TOPICS.get(ch.topic, ("", "default"))
+                            )[1]
+                            conns[ch.id] = writer.add_connection(
+                                ch.topic,
+                                msgtype,
+                                typestore=ts,
+                                offered_qos_profiles=[offered_qos(kind)],
+                            )
                             counts[ch.topic] = 0
                         writer.write(conns[ch.id], rec.log_time, rec.data)
                         counts[ch.topic] += 1
@@ -177,6 +236,7 @@ def reindex(bag: Path) -> dict[str, int]:
                 pass  # the first incomplete record: the end of what was on disk
     finally:
         writer.close()
+    _set_distro(out / "metadata.yaml")
     src.unlink()
     (out / f"{bag.name}.mcap").rename(bag / f"{bag.name}.mcap")
     (out / "metadata.yaml").rename(bag / "metadata.yaml")
