@@ -30,6 +30,7 @@ import numpy as np
 import rclpy
 from sensor_msgs.msg import JointState
 
+from hopper_hardware.wire import write_key
 from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import make_executor, qos_best_effort
 
@@ -73,11 +74,14 @@ def bridge_path(seconds: float, env) -> dict:
     ports = 47000 + os.getpid() % 500 * 2
     with tempfile.TemporaryDirectory() as d:
         summary = Path(d) / "emu.json"
+        key = Path(d) / "link.key"
+        write_key(key)  # the authenticated link, as a robot runs it
         emu = subprocess.Popen(
             [
                 str(EMULATOR),
                 *("--port", str(ports), "--bridge-port", str(ports + 1)),
                 *("--duration", str(seconds + 3), "--summary", str(summary)),
+                *("--key-file", str(key)),
             ],
             env=env,
             stdout=subprocess.DEVNULL,
@@ -87,6 +91,7 @@ def bridge_path(seconds: float, env) -> dict:
                 str(BRIDGE),
                 *("--ros-args", "-p", f"peer_port:={ports}"),
                 *("-p", f"local_port:={ports + 1}", "-p", "autostart:=true"),
+                *("-p", f"key_file:={key}"),
             ],
             env=env,
             stderr=subprocess.DEVNULL,

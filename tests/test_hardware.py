@@ -29,8 +29,10 @@ from hopper_hardware.wire import (
     F_BODY_OK,
     F_MOVER_OK,
     F_SPRING_OK,
+    BoardLink,
+    CommandPacket,
     SensorPacket,
-    decode,
+    WireError,
     encode_sensor,
 )
 from hopper_msgs.msg import ActuatorCommand
@@ -42,6 +44,7 @@ BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 P = default_params("double")
 RES = P.enc_body_resolution
 OK = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+KEY = bytes(range(32))  # the tests' link key (a real one comes from write_key)
 
 
 def free_port_pair():
@@ -58,7 +61,8 @@ class ScriptedBoard:
     """The board's side of the link, played by the test: sends sensor frames at 1 kHz (or what
     the test injects) and records every command frame with its arrival time."""
 
-    def __init__(self, port, bridge_port):
+    def __init__(self, port, bridge_port, key=None):
+        self.link = BoardLink(key or KEY)  # the board's end of the authenticated link
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.01)
@@ -74,18 +78,20 @@ class ScriptedBoard:
         self._tx.start()
 
     def frame(self, body_counts=42000, seq=None):
+        """A sensor frame of the current session (None before the bridge's handshake)."""
         if seq is None:
             self.seq += 1
             seq = self.seq
-        return encode_sensor(
+        return self.link.encode_sensor(
             SensorPacket(seq, int(time.monotonic() * 1e6), body_counts, 100, -20, 0, 0, OK)
         )
 
     def _send_loop(self):
         t = time.monotonic()
         while self._run:
-            if self.sending:
-                self.sock.sendto(self.frame(), self.bridge)
+            f = self.frame() if self.sending else None
+            if f is not None:
+                self.sock.sendto(f, self.bridge)
             t += 1e-3
             time.sleep(max(0.0, t - time.monotonic()))
 
@@ -95,7 +101,15 @@ class ScriptedBoard:
                 data, _ = self.sock.recvfrom(2048)
             except (TimeoutError, OSError):
                 continue
-            self.frames.append((time.monotonic(), decode(data)))
+            try:
+                pkt = self.link.receive(data)
+            except WireError:
+                continue
+            for welcome in self.link.outbox:  # the answer to the bridge's HELLO
+                self.sock.sendto(welcome, self.bridge)
+            self.link.outbox.clear()
+            if isinstance(pkt, CommandPacket):
+                self.frames.append((time.monotonic(), pkt))
 
     def close(self):
         self._run = False
@@ -104,11 +118,23 @@ class ScriptedBoard:
         self.sock.close()
 
 
+def key_file() -> Path:
+    """The test's link key in a file only its owner reads (as the bridge demands)."""
+    import tempfile
+
+    path = Path(tempfile.mkdtemp(prefix="hopper-test-")) / "link.key"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(KEY.hex())
+    return path
+
+
 def start_bridge(env, *params):
     """A scripted board on a free port pair and a bridge process talking to it."""
     board_port, bridge_port = free_port_pair()
     board = ScriptedBoard(board_port, bridge_port)
-    args = [f"peer_port:={board_port}", f"local_port:={bridge_port}", *params]
+    args = [f"peer_port:={board_port}", f"local_port:={bridge_port}", f"key_file:={key_file()}"]
+    args += list(params)
     proc = subprocess.Popen(
         [str(BRIDGE), "--ros-args", *[a for p in args for a in ("-p", p)]], env=env
     )
@@ -228,8 +254,13 @@ def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
     rng = np.random.default_rng(7)
     other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     other.bind(("127.0.0.1", 0))
-    sent = {"valid": 0, "corrupt": 0, "foreign": 0, "duplicate": 0, "stale": 0}
+    sent = {"valid": 0, "corrupt": 0, "foreign": 0, "duplicate": 0, "stale": 0, "forged": 0}
+    session = board.link.current[0]
     for i in range(400):
+        if i % 40 == 5:  # forged from the board's own address: another key, a huge sequence
+            fake = SensorPacket(board.seq + 2**31 - 1, 0, 99999, 0, 0, 0, 0, OK, session)
+            board.sock.sendto(encode_sensor(fake, b"\x07" * 32), board.bridge)
+            sent["forged"] += 1
         good = board.frame(body_counts=40000 + i)
         board.sock.sendto(good, board.bridge)
         sent["valid"] += 1
@@ -247,8 +278,8 @@ def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
         elif r < 0.45:
             board.sock.sendto(good, board.bridge)
             sent["duplicate"] += 1
-        elif r < 0.55 and board.seq > 3:
-            board.sock.sendto(board.frame(body_counts=99999, seq=board.seq - 2), board.bridge)
+        elif r < 0.55 and board.seq > 100:  # older than the replay window (64)
+            board.sock.sendto(board.frame(body_counts=99999, seq=board.seq - 80), board.bridge)
             sent["stale"] += 1
         time.sleep(0.001)
     other.close()
@@ -258,7 +289,8 @@ def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
     assert 99999 not in heights  # nothing corrupted, foreign or stale was published
     assert len(states) == sent["valid"]
     c = bridge_counters(ros, bridge["diags"])
-    assert int(c["rx_crc"]) + int(c["rx_malformed"]) + int(c["rx_version"]) == sent["corrupt"]
+    spoiled = sum(int(c[k]) for k in ("rx_auth", "rx_malformed", "rx_version", "rx_session"))
+    assert spoiled == sent["corrupt"] + sent["forged"]
     assert int(c["rx_foreign"]) == sent["foreign"]
     assert int(c["rx_duplicate"]) == sent["duplicate"]
     assert int(c["rx_stale"]) == sent["stale"]
@@ -304,12 +336,13 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
     detects the loss, zeroes, recovers, and drops (never applies) what was corrupted."""
     board_port, bridge_port = free_port_pair()
     summary = tmp_path / "emulator.json"
+    key = key_file()
     proc = subprocess.Popen(
         [
             str(BRIDGE),
             "--ros-args",
             *("-p", f"peer_port:={board_port}", "-p", f"local_port:={bridge_port}"),
-            *("-p", "autostart:=true"),
+            *("-p", "autostart:=true", "-p", f"key_file:={key}"),
         ],
         env=ros_env,
     )
@@ -325,7 +358,7 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
                 str(EMULATOR),
                 *("--port", str(board_port), "--bridge-port", str(bridge_port)),
                 *("--disconnect-at", "1.5", "--disconnect-for", "0.3", "--corrupt", "0.02"),
-                *("--duration", "4.0", "--summary", str(summary)),
+                *("--duration", "4.0", "--summary", str(summary), "--key-file", str(key)),
             ],
             env=ros_env,
         )
@@ -343,7 +376,7 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
     # Lost at the cut and recovered after it (and lost again once the emulator has stopped; a
     # loaded machine can add a stall past the 50 ms timeout, counted the same way).
     assert int(c["link_recovered"]) >= 1 and int(c["link_lost"]) >= 1, c
-    assert int(c["rx_crc"]) + int(c["rx_malformed"]) > 0, c
+    assert int(c["rx_auth"]) + int(c["rx_malformed"]) + int(c["rx_session"]) > 0, c
     assert faults["rx_corrupted"] > 0 and faults["cmd_rejected"] >= faults["rx_corrupted"] * 0.9
     assert faults["cmd_applied"] > 500  # commands flowed before and after the cut
 
@@ -526,6 +559,6 @@ def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
     faults = json.loads(emu.read_text())
     link = hw["diagnostics"]["hopper_bridge: link"]["values"]
     assert faults["tx_corrupted"] > 0 and faults["tx_duplicated"] > 0
-    assert int(link["rx_crc"]) + int(link["rx_malformed"]) > 0
+    assert int(link["rx_auth"]) + int(link["rx_malformed"]) + int(link["rx_session"]) > 0
     assert int(link["rx_duplicate"]) > 0 and int(link["rx_lost"]) > 0
     assert faults["cmd_rejected"] > 0  # commands it corrupted on the way in were not applied

@@ -29,6 +29,7 @@ import os
 import resource
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -40,6 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
+from hopper_hardware.wire import write_key
 from hopper_msgs.msg import HopState
 from hopper_planning.optimize import ensure_trajectory
 from hopper_ros.node_util import qos_best_effort
@@ -81,6 +83,12 @@ def parse_args(argv=None):
         help="simulator node, or the hardware bridge (real time) to a board or its emulator",
     )
     ap.add_argument("--board-host", help="the robot board's address (default: start the emulator)")
+    ap.add_argument(
+        "--key-file",
+        type=Path,
+        help="link key file shared with the board (64 hex digits, mode 0600; default with the "
+        "emulator: a fresh one)",
+    )
     ap.add_argument("--board-port", type=int, default=27000)
     ap.add_argument("--bridge-port", type=int, default=27001)
     ap.add_argument("--emulator-args", default="", help="extra hardware_emulator options")
@@ -160,6 +168,7 @@ def options(a) -> GraphOptions:
         else:
             a.actuation_periods = 3 if a.loop == "chained" else 4
     truth_log = board_summary = None
+    key_file = a.key_file
     if hardware and not a.board_host:
         truth_log = Path(a.json or "out/bringup.json").with_suffix(".emulator.jsonl")
         truth_log.parent.mkdir(parents=True, exist_ok=True)
@@ -167,6 +176,11 @@ def options(a) -> GraphOptions:
         if "--summary" not in a.emulator_args:
             board_summary = truth_log.with_suffix(".summary.json")
             board_summary.unlink(missing_ok=True)
+        if key_file is None:  # the emulated board and the bridge share a fresh key
+            key_file = Path(tempfile.mkdtemp(prefix="hopper-link-")) / "link.key"
+            write_key(key_file)
+    if hardware and key_file is None:
+        raise SystemExit("bringup: --board-host needs --key-file (the robot's link key, mode 0600)")
     return GraphOptions(
         model=a.model,
         params=a.params,
@@ -180,6 +194,7 @@ def options(a) -> GraphOptions:
         emulator_args=a.emulator_args.split(),
         truth_log=truth_log,
         board_summary=board_summary,
+        key_file=key_file,
         pd=a.pd,
         kp=a.kp,
         kd=a.kd,

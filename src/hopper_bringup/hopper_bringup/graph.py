@@ -77,6 +77,7 @@ class GraphOptions:
     emulator_args: list[str] = field(default_factory=list)
     truth_log: Path | None = None  # the emulator's true apexes
     board_summary: Path | None = None  # the emulator's counters at its end (JSON)
+    key_file: Path | None = None  # the link key of the board and the bridge (None: insecure)
     pd: bool = False
     kp: float = 1000.0
     kd: float = 60.0
@@ -114,6 +115,7 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             *(["--truth-log", str(o.truth_log)] if o.truth_log else []),
             *(["--summary", str(o.board_summary)] if o.board_summary else []),
             *(["--params", str(o.params)] if o.params else []),
+            *(["--key-file", str(o.key_file)] if o.key_file else ["--insecure"]),
             # The emulated board above the robot's host: a late board looks like a late robot.
             *(["--rt-priority", str(min(99, o.rt_priority + 10))] if o.rt_priority else []),
             *o.emulator_args,
@@ -134,6 +136,10 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "actuation_delay_periods": o.actuation_periods,
             "rt_priority": o.rt_priority,
         }
+        if o.key_file:
+            robot["key_file"] = str(o.key_file)
+        else:
+            robot["insecure"] = True
     else:
         robot = {
             "model": o.model,

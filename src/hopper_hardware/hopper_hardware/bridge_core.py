@@ -7,8 +7,9 @@ command is counted in ``counters`` (the node reports them on ``/diagnostics``). 
 - nothing but a finite setpoint within the (thermally derated) peak current is ever encoded;
 - the setpoint is zero whenever the bridge is inactive, the link is lost, or no command came
   for ``watchdog_timeout`` [s];
-- only frames from the configured peer, with a valid CRC, protocol version and a sequence
-  newer than the last accepted one are used.
+- only frames from the configured peer whose tag verifies under the session key (wire v3:
+  :class:`hopper_hardware.wire.BridgeLink`), of this protocol version and new to the replay
+  window are used; without a session (before the handshake) nothing is sent but HELLOs.
 """
 
 from __future__ import annotations
@@ -24,24 +25,24 @@ from hopper_hardware.wire import (
     F_LATE,
     F_MOVER_OK,
     F_SPRING_OK,
+    INSECURE_KEY,
+    BridgeLink,
     Calibration,
     CommandPacket,
-    SensorPacket,
     WireError,
-    decode,
-    encode_command,
-    seq_newer,
 )
 
 COUNTERS = (
     "rx_packets",
     "rx_foreign",  # from an address other than the peer
     "rx_malformed",
-    "rx_crc",
+    "rx_auth",  # the tag did not verify: forged, corrupted, another key
+    "rx_session",  # of no current session (an old one: a replay)
+    "rx_handshake",  # a WELCOME to no HELLO of ours
     "rx_version",
     "rx_wrong_type",
-    "rx_stale",  # older than the newest accepted (out of order)
-    "rx_duplicate",
+    "rx_stale",  # older than the replay window
+    "rx_duplicate",  # seen already (a replay inside the window)
     "rx_lost",  # sequence gaps
     "sensor_dropout",  # a channel the board marks invalid
     "commands",
@@ -54,6 +55,8 @@ COUNTERS = (
     "watchdog_zeroed",
     "link_lost",
     "link_recovered",
+    "sessions",  # handshakes completed
+    "tx_hello",
     "tx_packets",
 )
 
@@ -65,6 +68,7 @@ class BridgeConfig:
     watchdog_timeout: float = 0.02  # [s] zero the current when commands stop this long
     link_timeout: float = 0.05  # [s] no sensor frame this long: link lost
     keepalive_period: float = 0.01  # [s] zero frames while idle or in the safe state
+    hello_period: float = 0.1  # [s] HELLOs while there is no session or the link is lost
     spring_sensor: bool = True  # the board measures the series-spring deflection
     # The board applies the answer to sample k at the start of period k + delay (wire v2): a
     # constant actuation delay the controller knows; 0 = as soon as it arrives (lockstep).
@@ -83,8 +87,14 @@ class Sample:
 
 
 class BridgeCore:
-    def __init__(self, params, cfg: BridgeConfig | None = None):
+    """``key``: the link key (:func:`hopper_hardware.wire.load_key`); the default, the public
+    insecure key, authenticates nothing (``authenticated`` is False)."""
+
+    def __init__(self, params, cfg: BridgeConfig | None = None, key: bytes = INSECURE_KEY):
         self.cfg = cfg or BridgeConfig()
+        self.link = BridgeLink(key)
+        self.authenticated = key != INSECURE_KEY
+        self._last_hello = -math.inf
         self.cal = Calibration.from_params(params)
         self.limits = ActuatorLimits(params)  # NaN, peak and thermal limits of every command
         self.counters = dict.fromkeys(COUNTERS, 0)
@@ -93,8 +103,7 @@ class BridgeCore:
         self._last_rx = -math.inf
         self._last_cmd = -math.inf
         self._last_tx = -math.inf
-        self._rx_seq: int | None = None
-        self._tx_seq = 0
+        self._rx_seq: int | None = None  # newest accepted sensor sequence
         self._offset: float | None = None  # bridge clock - board clock [s] (minimum seen)
         self._last_board = -math.inf  # newest board stamp [s]
         self.setpoint_ma = 0  # last setpoint put on the wire
@@ -113,23 +122,21 @@ class BridgeCore:
         if (addr[0], addr[1]) != (self.cfg.peer_host, self.cfg.peer_port):
             c["rx_foreign"] += 1
             return None
+        session = self.link.session
         try:
-            pkt = decode(data)
+            pkt = self.link.receive(data)
         except WireError as e:
             c["rx_" + e.kind] += 1
             return None
-        if not isinstance(pkt, SensorPacket):
-            c["rx_wrong_type"] += 1
+        if pkt is None:  # a WELCOME: a new session (the board's frames start anew)
+            c["sessions"] += 1
+            self._rx_seq = None
             return None
-        if self._rx_seq is not None:
-            if pkt.seq == self._rx_seq:
-                c["rx_duplicate"] += 1
-                return None
-            if not seq_newer(pkt.seq, self._rx_seq):
-                c["rx_stale"] += 1
-                return None
-            c["rx_lost"] += (pkt.seq - self._rx_seq) % 2**32 - 1
-        self._rx_seq = pkt.seq
+        if session != self.link.session:
+            self._rx_seq = None
+        c["rx_lost"] += self.link.lost
+        if self._rx_seq is None or pkt.seq > self._rx_seq:
+            self._rx_seq = pkt.seq
         c["rx_packets"] += 1
         board = 1e-6 * pkt.stamp_us
         if not self.link_ok:
@@ -176,7 +183,8 @@ class BridgeCore:
     def command(
         self, force: float, now: float, safe: bool = False, answers: float | None = None
     ) -> bytes:
-        """A force command [N] from the controller: the frame to send (always a safe one).
+        """A force command [N] from the controller: the frame to send (always a safe one; None
+        before the handshake).
         ``safe``: the controller's own safe-state command (not an answer to a sample);
         ``answers``: the stamp [s] of the sample it answers (the board applies it
         ``actuation_delay_periods`` after that sample); None: the newest sample."""
@@ -207,10 +215,18 @@ class BridgeCore:
         return self._frame(self.cal.current_ma_of(f), now, safe=safe, echo=echo)
 
     def tick(self, now: float) -> bytes | None:
-        """Called often (every few ms): link and command watchdogs; a frame to send or None."""
+        """Called often (every few ms): link and command watchdogs, the handshake; a frame to
+        send or None."""
         if self.link_ok and now - self._last_rx > self.cfg.link_timeout:
             self.link_ok = False
             self.counters["link_lost"] += 1
+        no_session = self.link.session is None
+        if (no_session or not self.link_ok) and now - self._last_hello >= self.cfg.hello_period:
+            self._last_hello = now  # a (new) session: the board may have rebooted
+            self.counters["tx_hello"] += 1
+            return self.link.hello(int(now * 1e6))
+        if no_session:
+            return None
         stale_cmd = now - self._last_cmd > self.cfg.watchdog_timeout
         if self.setpoint_ma != 0 and (stale_cmd or not self.link_ok or not self.active):
             if stale_cmd:
@@ -220,8 +236,8 @@ class BridgeCore:
             return self._frame(0, now, safe=True)  # keep the board informed and its watchdog fed
         return None
 
-    def safe_frame(self, now: float) -> bytes:
-        """Zero current, driver disabled (deactivate, shutdown)."""
+    def safe_frame(self, now: float) -> bytes | None:
+        """Zero current, driver disabled (deactivate, shutdown); None without a session."""
         self.active = False
         return self._frame(0, now, safe=True)
 
@@ -229,11 +245,13 @@ class BridgeCore:
     def enabled(self) -> bool:
         return self.active and self.link_ok
 
-    def _frame(self, current_ma: int, now: float, safe: bool = False, echo=None) -> bytes:
+    def _frame(self, current_ma: int, now: float, safe: bool = False, echo=None) -> bytes | None:
         """A command frame; ``echo``: the sample it answers (None: the newest), applied
-        ``actuation_delay_periods`` after it unless ``safe`` (at once)."""
+        ``actuation_delay_periods`` after it unless ``safe`` (at once). None without a
+        session (nothing reaches the board then, and nothing drives it)."""
+        if self.link.session is None:
+            return None
         self.limits.hold(self.cal.force_of(current_ma), now)  # the winding heats with what is sent
-        self._tx_seq = (self._tx_seq + 1) % 2**32
         self.setpoint_ma = current_ma
         # A lost link disables the driver (zero current with the driver enabled still holds
         # the winding in the loop; disabled is the safer state for a robot out of reach).
@@ -241,11 +259,11 @@ class BridgeCore:
         if safe or echo is None:
             echo = self._rx_seq or 0
         delay = 0 if safe else self.cfg.actuation_delay_periods
-        pkt = CommandPacket(self._tx_seq, int(now * 1e6), current_ma, flags, echo, delay)
-        frame = encode_command(pkt, self.cal.limit_ma)
+        pkt = CommandPacket(0, int(now * 1e6), current_ma, flags, echo, delay)
+        frame = self.link.encode_command(pkt, self.cal.limit_ma)
         self.counters["tx_packets"] += 1
         self._last_tx = now
-        self._sent_at[self._tx_seq] = now
+        self._sent_at[self.link.tx_seq] = now
         if len(self._sent_at) > 1000:
             for k in list(self._sent_at)[:500]:
                 del self._sent_at[k]

@@ -44,7 +44,7 @@ from sensor_msgs.msg import JointState
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc
 from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
-from hopper_hardware.wire import F_ENABLED
+from hopper_hardware.wire import F_ENABLED, INSECURE_KEY, KeyFileError, load_key
 from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import (
     declare,
@@ -73,6 +73,12 @@ class BridgeNode(LifecycleNode):
         self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
         self.local_host = declare(
             self, "local_host", "127.0.0.1", "address this bridge binds (the board's network)"
+        )
+        self.key_file = declare(
+            self, "key_file", "", "link key file (64 hex digits, mode 0600; never the key)"
+        )
+        self.insecure = declare(
+            self, "insecure", False, "run without a link key: frames authenticate nothing"
         )
         self.watchdog = declare(
             self, "watchdog_timeout", 0.02, "zero current after [s] without commands", (1e-3, 1.0)
@@ -113,6 +119,23 @@ class BridgeNode(LifecycleNode):
             self.get_logger().error(str(e))
             return TransitionCallbackReturn.FAILURE
         self.params = params
+        if self.key_file:
+            try:
+                key = load_key(self.key_file)
+            except KeyFileError as e:
+                self.get_logger().error(f"parameter 'key_file': {e}")
+                return TransitionCallbackReturn.FAILURE
+        elif self.insecure:
+            key = INSECURE_KEY
+            self.get_logger().warn(
+                "insecure: no link key, the board's frames are not authenticated"
+            )
+        else:
+            self.get_logger().error(
+                "no link key: set parameter 'key_file' (a file of 64 hex digits, mode 0600), "
+                "or 'insecure:=true' to run unauthenticated; refusing to configure"
+            )
+            return TransitionCallbackReturn.FAILURE
         try:
             peer = socket.gethostbyname(self.peer_host)
         except OSError as e:
@@ -127,7 +150,7 @@ class BridgeNode(LifecycleNode):
             spring_sensor=self.spring_sensor,
             actuation_delay_periods=self.delay,
         )
-        self.core = BridgeCore(params, cfg)
+        self.core = BridgeCore(params, cfg, key)
         try:
             # The configured address only and no SO_REUSEADDR: another process cannot bind
             # the same port next to the bridge and take its sensor frames.
@@ -314,6 +337,9 @@ class BridgeNode(LifecycleNode):
 
     def publish_diagnostics(self):
         with self._lock:
+            if self.core is None:
+                return
+            authenticated = self.core.authenticated
             c = dict(self.core.counters)
             link_ok, active = self.core.link_ok, self.core.active
             theta = self.core.limits.thermal.theta
@@ -326,9 +352,12 @@ class BridgeNode(LifecycleNode):
             st.level, st.message = DiagnosticStatus.ERROR, "link lost: zero current"
         elif drops or c["cmd_rejected_nonfinite"] or c["watchdog_zeroed"]:
             st.level, st.message = DiagnosticStatus.WARN, f"{drops} frames dropped"
+        elif not authenticated:
+            st.level, st.message = DiagnosticStatus.WARN, "insecure: no link key"
         else:
             st.level, st.message = DiagnosticStatus.OK, "ok"
         values = {**c, "link_ok": link_ok, "active": active, "board_enabled": board_enabled}
+        values["authentication"] = "HMAC-SHA256-128" if authenticated else "OFF (insecure)"
         values.update(self.rt_status)
         if self.chain is not None:
             values.update(self.timing.summary())

@@ -41,12 +41,14 @@ from hopper_hardware.wire import (
     F_MOVER_OK,
     F_SPRING_OK,
     F_WATCHDOG,
+    INSECURE_KEY,
+    BoardLink,
     Calibration,
     CommandPacket,
+    KeyFileError,
     SensorPacket,
     WireError,
-    decode,
-    encode_sensor,
+    load_key,
     seq_newer,
 )
 from hopper_sim.hybrid import HybridSimulator, apex_state
@@ -75,9 +77,16 @@ class Board:
     """The board's logic without sockets: command parsing, watchdog, sensing, physics."""
 
     def __init__(
-        self, params, clearance: float, period: float = 1e-3, watchdog: float = 0.05, seed=0
+        self,
+        params,
+        clearance: float,
+        period: float = 1e-3,
+        watchdog: float = 0.05,
+        seed=0,
+        key: bytes = INSECURE_KEY,
     ):
         self.params = params
+        self.link = BoardLink(key)  # the session, its key and the commands' replay window
         self.model = HopperModel(params)
         self.cal = Calibration.from_params(params)
         self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
@@ -127,15 +136,14 @@ class Board:
         after that start is late: dropped, counted, the previous command holds. With the wall
         time ``now`` [s], the latency from the sample a command answers is recorded."""
         try:
-            pkt = decode(data)
-        except WireError:
-            self.counters["cmd_rejected"] += 1
+            pkt = self.link.receive(data, round(self.t * 1e6))
+        except WireError as e:
+            self.counters["cmd_stale" if e.kind in ("stale", "duplicate") else "cmd_rejected"] += 1
             return False
-        if not isinstance(pkt, CommandPacket) or abs(pkt.current_ma) > self.cal.limit_ma:
-            self.counters["cmd_rejected"] += 1
+        if pkt is None:  # a HELLO: its WELCOME waits in link.outbox
             return False
-        if self._cmd_seq is not None and not seq_newer(pkt.seq, self._cmd_seq):
-            self.counters["cmd_stale"] += 1
+        if abs(pkt.current_ma) > self.cal.limit_ma:
+            self.counters["cmd_rejected"] += 1
             return False
         self._cmd_seq = pkt.seq
         if not pkt.flags & C_SAFE:
@@ -200,9 +208,10 @@ class Board:
                     self.truth_log.flush()
         return events
 
-    def sensor_frame(self, stamp_us: int, dropout: int | None = None, late=False) -> bytes:
+    def sensor_frame(self, stamp_us: int, dropout: int | None = None, late=False) -> bytes | None:
         """Begin the next period: sample x(kT) with the current of the period just ended, then
-        apply the command scheduled for this period; returns the sensor frame."""
+        apply the command scheduled for this period; returns the sensor frame (None before the
+        bridge's first session: the sample is not sent)."""
         pos, _ = self.sensors.measure(self.sim.x)
         b, m, s = self.cal.counts(*pos)
         measured_ma = self.current_ma
@@ -223,7 +232,7 @@ class Board:
             for k in list(self.sent_at)[:1000]:
                 del self.sent_at[k]
         pkt = SensorPacket(self.seq, stamp_us, b, m, s, measured_ma, self._cmd_seq or 0, flags)
-        return encode_sensor(pkt)
+        return self.link.encode_sensor(pkt)
 
 
 class Link:
@@ -327,18 +336,28 @@ def run(
     t0 = time.monotonic()
     k = 0
     late = 0
+
+    def send(frame):
+        if frame is not None:  # None: no session yet, the sample is not sent
+            link.send(frame, time.monotonic(), time.monotonic() - t0)
+
+    def take(data, now) -> bool:
+        taken = board.on_command(data, now)
+        for welcome in board.link.outbox:  # the answer to a HELLO
+            send(welcome)
+        board.link.outbox.clear()
+        return taken
+
     while not stop["now"] and lockstep:
         t_board = t0 + k * board.period
-        t_run = time.monotonic() - t0
-        frame = board.sensor_frame(round(t_board * 1e6))
-        link.send(frame, time.monotonic(), t_run)
+        send(board.sensor_frame(round(t_board * 1e6)))
         waited = time.monotonic()
         answered = False
         while not answered and not stop["now"] and time.monotonic() - waited < 0.2:
             r, _, _ = select.select([link.sock], [], [], 0.01)
             if r:
                 for data in link.receive(time.monotonic() - t0):
-                    if board.on_command(data, time.monotonic()) and board.last_echo == board.seq:
+                    if take(data, time.monotonic()) and board.last_echo == board.seq:
                         answered = True
         if not answered:
             late += 1
@@ -357,15 +376,16 @@ def run(
         t_run = now - t0
         # Commands that came during the sleep first: one may be scheduled for this period.
         for data in link.receive(t_run):
-            board.on_command(data, now)
+            take(data, now)
         # Sample x(kT) with the current that acted over the period just ended, stamped with the
         # sampling instant kT on the board's clock (a late loop is transport delay, not a later
         # sample, and is flagged); then this period's command holds over [kT, (k+1)T].
         dropout = int(rng.integers(3)) if faults.dropout and rng.random() < faults.dropout else None
         frame = board.sensor_frame(round(due * 1e6), dropout, late=now - due > 0.25 * board.period)
-        link.send(frame, now, t_run)
+        if frame is not None:
+            link.send(frame, now, t_run)
         for data in link.receive(t_run):
-            board.on_command(data, time.monotonic())
+            take(data, time.monotonic())
         board.step()
         k += 1
         if duration is not None and t_run >= duration:
@@ -419,7 +439,17 @@ def main(argv=None) -> int:
         "--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the loop (0: none)"
     )
     ap.add_argument("--summary", type=Path, help="write the counters as JSON here at exit")
+    ap.add_argument("--key-file", type=Path, help="the link key (64 hex digits, mode 0600)")
+    ap.add_argument(
+        "--insecure", action="store_true", help="no link key: frames authenticate nothing"
+    )
     a = ap.parse_args(argv)
+    if a.key_file is None and not a.insecure:
+        ap.error("no --key-file: the board accepts only authenticated commands (or --insecure)")
+    try:
+        key = load_key(a.key_file) if a.key_file else INSECURE_KEY
+    except KeyFileError as e:
+        ap.error(str(e))
     for name in ("loss", "corrupt", "duplicate", "dropout"):
         v = getattr(a, name)
         if not 0.0 <= v <= 1.0:
@@ -436,7 +466,7 @@ def main(argv=None) -> int:
         a.disconnect_for,
         a.seed,
     )
-    board = Board(params, a.clearance, a.period, a.watchdog, a.seed)
+    board = Board(params, a.clearance, a.period, a.watchdog, a.seed, key=key)
     board.hold = a.hold_until_enabled
     link = Link(a.port, (a.bridge_host, a.bridge_port), faults)
     print(f"hardware_emulator: board on udp/{a.port}, bridge at {a.bridge_host}:{a.bridge_port}")

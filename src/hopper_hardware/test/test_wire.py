@@ -1,8 +1,6 @@
 """Wire protocol, bridge core and board logic without sockets or ROS."""
 
 import math
-import struct
-import zlib
 
 import numpy as np
 import pytest
@@ -18,10 +16,14 @@ from hopper_hardware.wire import (
     F_BODY_OK,
     F_MOVER_OK,
     F_SPRING_OK,
+    HELLO,
     SENSOR_SIZE,
     VERSION,
+    BoardLink,
+    BridgeLink,
     Calibration,
     CommandPacket,
+    ReplayWindow,
     SensorPacket,
     StreamDecoder,
     WireError,
@@ -33,54 +35,111 @@ from hopper_hardware.wire import (
 P = default_params("double")
 PEER = ("127.0.0.1", 27000)
 ALL_OK = F_BODY_OK | F_MOVER_OK | F_SPRING_OK
+KEY = bytes(range(32))
+_NOW = {}  # the pair of the running test: {"core": BridgeCore, "end": BoardLink}
+
+
+def connect(core: BridgeCore) -> BoardLink:
+    """The handshake of a bridge core with a board end (HELLO, WELCOME, a first command that
+    makes the session the board's current one)."""
+    end = BoardLink(core.link.key)
+    assert end.receive(core.tick(0.0)) is None  # HELLO: a WELCOME in the outbox
+    assert core.receive(end.outbox.pop(), PEER, 0.0) is None  # WELCOME: the session
+    assert end.receive(core.tick(0.0)) is not None  # a keepalive in the new session
+    _NOW.update(core=core, end=end)
+    return end
+
+
+def new_core(cfg=None, key=KEY) -> BridgeCore:
+    core = BridgeCore(P, BridgeConfig(**(cfg or {})), key)
+    connect(core)
+    return core
 
 
 def sensor(seq, stamp_us=None, counts=(30000, 100, -50), current=0, flags=ALL_OK, echo=0):
     stamp_us = seq * 1000 if stamp_us is None else stamp_us
-    return encode_sensor(SensorPacket(seq, stamp_us, *counts, current, echo, flags))
+    pkt = SensorPacket(seq, stamp_us, *counts, current, echo, flags)
+    return _NOW["end"].encode_sensor(pkt)
 
 
 def active_core(**cfg):
-    core = BridgeCore(P, BridgeConfig(**cfg))
+    core = new_core(cfg)
     core.active = True
     core.receive(sensor(1), PEER, 0.0)
     return core
 
 
 def setpoint(frame):
-    return decode(frame).current_ma
+    return decode(frame, _NOW["core"].link.keys).current_ma
+
+
+def cmd_of(frame):
+    return decode(frame, _NOW["core"].link.keys)
+
+
+def board_link(board: Board) -> BridgeLink:
+    """A bridge end in session with an emulated board (for its command tests)."""
+    bl = BridgeLink(board.link.key)
+    assert not board.on_command(bl.hello(0))
+    assert bl.receive(board.link.outbox.pop()) is None
+    return bl
 
 
 def test_round_trip_and_sizes():
-    s = SensorPacket(7, 123456789, -5, 65000, 12, -3000, 6, ALL_OK)
-    c = CommandPacket(2**32 - 1, 99, -22500, C_ENABLE, 7)
-    assert len(encode_sensor(s)) == SENSOR_SIZE == 44
-    assert len(encode_command(c, 22500)) == COMMAND_SIZE == 32
-    assert decode(encode_sensor(s)) == s
-    assert decode(encode_command(c, 22500)) == c
+    s = SensorPacket(7, 123456789, -5, 65000, 12, -3000, 6, ALL_OK, session=9)
+    c = CommandPacket(2**32 - 1, 99, -22500, C_ENABLE, 7, session=9)
+    keys = {9: KEY}
+    assert len(encode_sensor(s, KEY)) == SENSOR_SIZE == 60
+    assert len(encode_command(c, 22500, KEY)) == COMMAND_SIZE == 48
+    assert decode(encode_sensor(s, KEY), keys) == s
+    assert decode(encode_command(c, 22500, KEY), keys) == c
 
 
-def test_every_single_byte_error_is_caught():
+def test_every_single_bit_error_and_every_other_key_is_caught():
+    new_core()
     frame = sensor(5)
+    keys = _NOW["core"].link.keys
+    assert decode(frame, keys).seq == 5
     for i in range(len(frame)):
         for bit in range(8):
             b = bytearray(frame)
             b[i] ^= 1 << bit
             with pytest.raises(WireError):
-                decode(bytes(b))
+                decode(bytes(b), keys)
+    other = {k: bytes(32) for k in keys}
+    with pytest.raises(WireError) as e:
+        decode(frame, other)
+    assert e.value.kind == "auth"
 
 
-def test_version_and_length_are_checked():
+def test_version_session_and_length_are_checked():
+    new_core()
+    keys = _NOW["core"].link.keys
     frame = bytearray(sensor(5))
     frame[2] = VERSION + 1
-    frame[-4:] = struct.pack("<I", zlib.crc32(bytes(frame[:-4])))
     with pytest.raises(WireError) as e:
-        decode(bytes(frame))
+        decode(bytes(frame), keys)
     assert e.value.kind == "version"
-    for bad in (b"", b"HP", sensor(5)[:-1], sensor(5) + b"\0"):
+    frame = bytearray(sensor(5))
+    frame[4] ^= 1  # another session: no key for it
+    with pytest.raises(WireError) as e:
+        decode(bytes(frame), keys)
+    assert e.value.kind == "session"
+    for bad in (b"", b"HP", sensor(6)[:-1], sensor(7) + b"\0"):
         with pytest.raises(WireError) as e:
-            decode(bad)
+            decode(bad, keys)
         assert e.value.kind == "malformed"
+
+
+def test_replay_window():
+    w = ReplayWindow(64)
+    assert w.check(0) == "stale" and w.check(1) is None
+    assert w.accept(1) == 0 and w.accept(5) == 3  # 2, 3, 4 skipped
+    assert w.check(5) == "duplicate" and w.check(3) is None  # late but unseen
+    w.accept(3)
+    assert w.check(3) == "duplicate"
+    assert w.accept(5 + 2**31) == 2**31 - 1  # a genuine jump (the tag verified first)
+    assert w.check(5) == "stale" and w.check(5 + 2**31 - 63) is None
 
 
 def test_out_of_range_setpoint_is_never_encoded():
@@ -95,7 +154,8 @@ def test_out_of_range_setpoint_is_never_encoded():
 
 def test_calibration_is_the_parameter_set():
     cal = Calibration.from_params(P)
-    pkt = decode(sensor(1, counts=(41000, 2500, -300)))
+    new_core()
+    pkt = cmd_of(sensor(1, counts=(41000, 2500, -300)))
     z, y, d = cal.positions(pkt)
     assert z == pytest.approx(41000 * P.enc_body_resolution)
     assert y == pytest.approx(2500 * P.enc_mover_resolution)
@@ -105,10 +165,11 @@ def test_calibration_is_the_parameter_set():
 
 
 def test_stream_decoder_resynchronises():
+    new_core()
     frames = [sensor(i) for i in range(1, 6)]
     garbage = b"\x00HPx\x01" + b"HP" + bytes(10)
     blob = garbage + frames[0] + frames[1][:9] + b"\xff" + frames[2] + frames[3] + frames[4]
-    dec = StreamDecoder()
+    dec = StreamDecoder(_NOW["core"].link.keys)
     got = []
     for i in range(0, len(blob), 7):  # arbitrary chunking, as a UART delivers it
         got += dec.feed(blob[i : i + 7])
@@ -117,23 +178,63 @@ def test_stream_decoder_resynchronises():
 
 
 def test_bridge_accepts_only_the_peer_in_order():
-    core = BridgeCore(P)
+    core = new_core()
     assert core.receive(sensor(1), ("127.0.0.1", 27999), 0.0) is None
     assert core.receive(sensor(1), ("10.0.0.9", 27000), 0.0) is None
     assert core.counters["rx_foreign"] == 2
-    s = core.receive(sensor(1), PEER, 0.0)
+    first = sensor(1)
+    s = core.receive(first, PEER, 0.0)
     assert s is not None and s.positions[0] == pytest.approx(0.3)
-    assert core.receive(sensor(1), PEER, 0.001) is None  # duplicate
+    assert core.receive(first, PEER, 0.001) is None  # a replay of the same frame
     assert core.receive(sensor(4), PEER, 0.002) is not None
-    assert core.receive(sensor(3), PEER, 0.003) is None  # out of order
-    assert core.counters["rx_duplicate"] == 1
+    assert core.receive(sensor(3), PEER, 0.003) is None  # late: older than the newest
+    assert core.receive(sensor(3), PEER, 0.003) is None  # and then a replay
+    assert core.counters["rx_duplicate"] == 2
     assert core.counters["rx_stale"] == 1
     assert core.counters["rx_lost"] == 2
     assert core.counters["rx_packets"] == 2
 
 
+def test_no_frame_before_the_handshake_and_a_replayed_welcome_is_refused():
+    core = BridgeCore(P, BridgeConfig(), KEY)
+    assert core.command(100.0, 0.0) is None and core.safe_frame(0.0) is None
+    end = BoardLink(KEY)
+    hello = core.tick(0.0)
+    end.receive(hello)
+    welcome = end.outbox.pop()
+    assert core.receive(welcome, PEER, 0.0) is None and core.link.session is not None
+    sid = core.link.session
+    assert core.receive(welcome, PEER, 0.01) is None  # a replay: no second session
+    assert core.counters["rx_handshake"] == 1 and core.link.session == sid
+    # A replayed HELLO gives the board a pending session nobody completes: the current stays.
+    end.receive(core.tick(0.0))  # promotes the current one
+    current = end.current
+    end.receive(hello)
+    assert end.current == current and end.pending is not None
+    assert end.receive(core.tick(0.011)) is not None  # the bridge's frames still verify
+
+
+def test_a_rebooted_board_gets_a_new_session():
+    core = active_core(link_timeout=0.05)
+    old = core.link.session
+    fresh = BoardLink(KEY)  # the board rebooted: no session, it ignores the old one's frames
+    t, hello = 0.0, None
+    while hello is None and t < 1.0:
+        t += 0.002
+        f = core.tick(t)  # keepalives; once the link is lost (50 ms), HELLOs again
+        if f is not None and f[3] == HELLO:
+            hello = f
+    assert hello is not None and not core.link_ok
+    fresh.receive(hello)
+    core.receive(fresh.outbox.pop(), PEER, t)
+    assert core.link.session not in (None, old) and core.counters["sessions"] == 2
+    fresh.receive(core.tick(t + 0.011))  # a keepalive: the board's session
+    _NOW["end"] = fresh
+    assert core.receive(sensor(1), PEER, t + 0.012) is not None and core.link_ok
+
+
 def test_stamps_follow_the_board_clock_not_the_jitter():
-    core = BridgeCore(P)
+    core = new_core()
     rng = np.random.default_rng(1)
     stamps, arrivals = [], []
     for k in range(1, 500):
@@ -158,9 +259,9 @@ def test_commands_are_limited_and_nan_never_reaches_the_wire():
 
 
 def test_inactive_bridge_sends_zero_disabled():
-    core = BridgeCore(P)
+    core = new_core()
     core.receive(sensor(1), PEER, 0.0)
-    f = decode(core.command(200.0, 0.001))
+    f = cmd_of(core.command(200.0, 0.001))
     assert f.current_ma == 0 and not f.flags & C_ENABLE
     assert core.counters["cmd_ignored_inactive"] == 1
 
@@ -189,7 +290,8 @@ def test_link_loss_is_safe_and_recovers():
         frame = core.tick(t) or frame
     assert not core.link_ok and core.counters["link_lost"] == 1
     assert setpoint(frame) == 0
-    assert setpoint(core.command(100.0, 0.081)) == 0  # no actuation without sensors
+    lost = cmd_of(core.command(100.0, 0.081))
+    assert lost.current_ma == 0 and not lost.flags & C_ENABLE  # the driver disabled
     core.receive(sensor(90), PEER, 0.09)
     assert core.link_ok and core.counters["link_recovered"] == 1
     assert setpoint(core.command(100.0, 0.091)) == 5000
@@ -219,41 +321,51 @@ def test_bridge_derates_under_sustained_force():
 
 
 def test_board_applies_only_valid_newer_commands():
-    board = Board(P, 0.3)
-    ok = encode_command(CommandPacket(5, 0, 1000, C_ENABLE, 0), 22500)
-    assert board.on_command(ok) and board.current_ma == 1000
-    assert not board.on_command(ok)  # replay
-    old = encode_command(CommandPacket(4, 0, 2000, C_ENABLE, 0), 22500)
-    assert not board.on_command(old) and board.current_ma == 1000
-    off = encode_command(CommandPacket(6, 0, 3000, 0, 0), 22500)
+    board = Board(P, 0.3, key=KEY)
+    bl = board_link(board)
+    f1 = bl.encode_command(CommandPacket(0, 0, 2000, C_ENABLE, 0), 22500)
+    f2 = bl.encode_command(CommandPacket(0, 0, 1000, C_ENABLE, 0), 22500)
+    assert board.on_command(f2) and board.current_ma == 1000
+    assert not board.on_command(f2)  # replay
+    assert not board.on_command(f1) and board.current_ma == 1000  # older
+    forged = encode_command(CommandPacket(3, 0, 22500, C_ENABLE, 0, session=bl.session), 22500)
+    assert not board.on_command(forged) and board.current_ma == 1000  # not the session key
+    off = bl.encode_command(CommandPacket(0, 0, 3000, 0, 0), 22500)
     assert board.on_command(off) and board.current_ma == 0  # disabled: no current
+    assert board.counters["cmd_stale"] == 2 and board.counters["cmd_rejected"] == 1
 
 
 def test_board_watchdog():
-    board = Board(P, 0.3, watchdog=0.05)
-    board.on_command(encode_command(CommandPacket(1, 0, 1000, C_ENABLE, 0), 22500))
+    board = Board(P, 0.3, watchdog=0.05, key=KEY)
+    bl = board_link(board)
+    board.on_command(bl.encode_command(CommandPacket(0, 0, 1000, C_ENABLE, 0), 22500))
     for _ in range(60):
         board.step()
     assert board.current_ma == 0 and board.counters["watchdog"] == 1
 
 
 def test_fuzz_parsers_never_accept_a_bad_frame():
-    """10^5 random and mutated frames into the bridge's and the board's parsers."""
+    """10^5 random, mutated, forged and replayed frames into the bridge's and the board's
+    parsers: none is accepted but a genuine frame, each genuine frame at most once."""
     rng = np.random.default_rng(2026)
-    core = BridgeCore(P)
+    core = new_core()
     core.active = True
-    board = Board(P, 0.3)
+    board = Board(P, 0.3, key=KEY)
+    bl = board_link(board)
     seeds_s = [sensor(k, counts=(30000 + k, k, -k), current=k) for k in range(1, 50)]
     seeds_c = [
-        encode_command(CommandPacket(k, k, int(v), C_ENABLE, 0), 22500)
+        bl.encode_command(CommandPacket(0, k, int(v), C_ENABLE, 0), 22500)
         for k, v in enumerate(rng.integers(-22500, 22501, 49), 1)
     ]
+    sid_s, sid_c = _NOW["core"].link.session, bl.session
     valid = set(seeds_s) | set(seeds_c)
+    taken: set[bytes] = set()
     accepted_bad = 0
     n = 100_000
     for i in range(n):
-        pick = rng.integers(4)
-        base = (seeds_s if i % 2 else seeds_c)[rng.integers(49)]
+        pick = rng.integers(7)
+        sensor_side = bool(i % 2)
+        base = (seeds_s if sensor_side else seeds_c)[rng.integers(49)]
         if pick == 0:  # random bytes of a plausible or random length
             data = rng.bytes(int(rng.choice([SENSOR_SIZE, COMMAND_SIZE, rng.integers(0, 80)])))
         elif pick == 1:  # bit flips
@@ -263,20 +375,36 @@ def test_fuzz_parsers_never_accept_a_bad_frame():
             data = bytes(b)
         elif pick == 2:  # truncation or extension
             data = base[: rng.integers(len(base))] if rng.random() < 0.5 else base + rng.bytes(3)
-        else:  # a valid frame's header on random payload
-            data = base[:16] + rng.bytes(len(base) - 16)
+        elif pick == 3:  # a valid frame's header on random payload and tag
+            data = base[:20] + rng.bytes(len(base) - 20)
+        elif pick == 4:  # forged: right form and session, a huge sequence, a guessed key
+            seq = int(rng.integers(1, 2**32))
+            key = rng.bytes(32)
+            if sensor_side:
+                fake = SensorPacket(seq, 0, 99999, 0, 0, 0, 0, ALL_OK, sid_s)
+                data = encode_sensor(fake, key)
+            else:
+                fake = CommandPacket(seq, 0, 22500, C_ENABLE, 0, 0, sid_c)
+                data = encode_command(fake, 22500, key)
+        elif pick == 5:  # forged tag on a genuine body
+            data = base[:-16] + rng.bytes(16)
+        else:  # a replay of a genuine frame (inside or outside the window by now)
+            data = base
         before = core.counters["rx_packets"]
         core.receive(data, PEER, 1e-3 * i)
-        if core.counters["rx_packets"] > before and data not in valid:
-            accepted_bad += 1
+        if core.counters["rx_packets"] > before:
+            accepted_bad += data not in valid or data in taken
+            taken.add(data)
         b0 = board.counters["cmd_applied"]
         board.on_command(data)
-        if board.counters["cmd_applied"] > b0 and data not in valid:
-            accepted_bad += 1
+        if board.counters["cmd_applied"] > b0:
+            accepted_bad += data not in valid or data in taken
+            taken.add(data)
     assert accepted_bad == 0
     assert all(abs(c) <= 22500 for c in board.applied)
-    rejected = sum(core.counters[k] for k in ("rx_malformed", "rx_crc", "rx_version"))
-    assert rejected > 0.9 * n
+    c = core.counters
+    rejected = sum(c[k] for k in ("rx_malformed", "rx_auth", "rx_version", "rx_session"))
+    assert rejected > 0.75 * n and c["rx_duplicate"] + c["rx_stale"] > 0
 
 
 def test_emulator_link_injects_the_faults_it_is_asked_for():
@@ -289,6 +417,8 @@ def test_emulator_link_injects_the_faults_it_is_asked_for():
     rx.settimeout(0.2)
     faults = Faults(loss=0.1, corrupt=0.1, duplicate=0.1, disconnect_at=[1.0], disconnect_for=0.5)
     link = Link(0, ("127.0.0.1", rx.getsockname()[1]), faults)
+    new_core()
+    keys = _NOW["core"].link.keys
     frames = [sensor(k) for k in range(1, 2001)]
     got = []
 
@@ -313,20 +443,20 @@ def test_emulator_link_injects_the_faults_it_is_asked_for():
     bad = 0
     for g in got:
         try:
-            decode(g)
+            decode(g, keys)
         except WireError:
             bad += 1
-    # Every corrupted frame fails its CRC (a duplicate of one is sent twice).
+    # Every corrupted frame fails its tag (a duplicate of one is sent twice).
     assert c["tx_corrupted"] <= bad <= 2 * c["tx_corrupted"]
     assert all(g not in frames[1000:1500] for g in got)  # nothing sent during the cut
 
 
 def test_sensor_dropout_is_counted_and_marked_invalid():
-    core = BridgeCore(P)
+    core = new_core()
     s = core.receive(sensor(1, flags=F_BODY_OK | F_SPRING_OK), PEER, 0.0)
     assert s is not None and math.isnan(s.positions[1]) and math.isfinite(s.positions[0])
     assert core.counters["sensor_dropout"] == 1
-    no_spring = BridgeCore(P, BridgeConfig(spring_sensor=False))
+    no_spring = new_core({"spring_sensor": False})
     assert no_spring.receive(sensor(1, flags=F_BODY_OK | F_MOVER_OK), PEER, 0.0) is not None
     assert no_spring.counters["sensor_dropout"] == 0  # a board without the sensor
 
@@ -335,24 +465,33 @@ def test_command_names_the_sample_it_answers_and_the_delay():
     core = active_core(actuation_delay_periods=2, watchdog_timeout=1e9, link_timeout=1e9)
     s2 = core.receive(sensor(2), PEER, 0.002)
     core.receive(sensor(3), PEER, 0.003)
-    pkt = decode(core.command(10.0, 0.0031, answers=s2.stamp))
+    pkt = cmd_of(core.command(10.0, 0.0031, answers=s2.stamp))
     assert pkt.sensor_echo == 2 and pkt.delay == 2 and pkt.target == 4
-    again = decode(core.command(10.0, 0.0031, answers=s2.stamp + 8e-7))  # via a message
+    again = cmd_of(core.command(10.0, 0.0031, answers=s2.stamp + 8e-7))  # via a message
     assert again.sensor_echo == 2 and core.counters["cmd_unmatched"] == 0
-    newest = decode(core.command(10.0, 0.0032))  # no stamp: the newest sample
+    newest = cmd_of(core.command(10.0, 0.0032))  # no stamp: the newest sample
     assert newest.sensor_echo == 3
-    unknown = decode(core.command(10.0, 0.0033, answers=123.0))
+    unknown = cmd_of(core.command(10.0, 0.0033, answers=123.0))
     assert unknown.sensor_echo == 3 and core.counters["cmd_unmatched"] == 1
-    safe = decode(core.command(0.0, 0.0034, safe=True))
+    safe = cmd_of(core.command(0.0, 0.0034, safe=True))
     assert safe.delay == 0 and safe.flags & C_SAFE
 
 
 def board_command(seq, ma, echo, delay, flags=C_ENABLE):
-    return encode_command(CommandPacket(seq, 0, ma, flags, echo, delay), 22500)
+    """A command of the board's session (``seq`` as the bridge numbers its frames)."""
+    bl = _NOW["bl"]
+    bl.tx_seq = seq - 1
+    return bl.encode_command(CommandPacket(0, 0, ma, flags, echo, delay), 22500)
+
+
+def session_board() -> Board:
+    board = Board(P, 0.3, key=KEY)
+    _NOW["bl"] = board_link(board)
+    return board
 
 
 def test_board_applies_a_delayed_command_at_the_start_of_its_period():
-    board = Board(P, 0.3)
+    board = session_board()
     board.sensor_frame(0)  # sample 1
     assert board.on_command(board_command(1, 1000, echo=1, delay=2))  # for period 3
     assert board.current_ma == 0
@@ -360,13 +499,13 @@ def test_board_applies_a_delayed_command_at_the_start_of_its_period():
     board.sensor_frame(0)  # sample 2: nothing scheduled, the previous (zero) holds
     assert board.current_ma == 0
     board.step()
-    frame = decode(board.sensor_frame(0))  # sample 3: the command's period begins
+    frame = _NOW["bl"].receive(board.sensor_frame(0))  # sample 3: the command's period begins
     assert board.current_ma == 1000 and frame.current_ma == 0  # measured over period 2
     assert board.counters["cmd_late"] == 0
 
 
 def test_board_drops_and_counts_a_late_command_and_holds_the_previous():
-    board = Board(P, 0.3)
+    board = session_board()
     board.sensor_frame(0)  # sample 1
     board.on_command(board_command(1, 1000, echo=1, delay=1))
     board.step()
@@ -385,7 +524,7 @@ def test_board_drops_and_counts_a_late_command_and_holds_the_previous():
 
 
 def test_clock_mapping_is_fixed_while_active():
-    core = BridgeCore(P, BridgeConfig(link_timeout=1e9, watchdog_timeout=1e9))
+    core = new_core({"link_timeout": 1e9, "watchdog_timeout": 1e9})
     core.receive(sensor(1, stamp_us=1000), PEER, 10.0030)  # learned: 3 ms of delay
     core.receive(sensor(2, stamp_us=2000), PEER, 10.0021)  # less delay: learned again
     core.active = True
