@@ -83,3 +83,22 @@ def test_bringup_stops_on_sigterm_and_still_writes_its_summary(tmp_path, ros_env
     s = json.loads(out.read_text())
     assert s["interrupted"] == "SIGTERM" and not s["ok"] and s["hops"], s
     assert set(s["exit_codes"].values()) <= {0, -2}, s["exit_codes"]  # every node left cleanly
+
+
+def test_a_bridge_that_cannot_configure_at_autostart_says_why_and_exits(tmp_path, ros_env):
+    """No link key, or a broken parameter file: the reason, exit code 2, no node left."""
+    exe = next(p for p in EXECUTABLES if p.name == "bridge_node")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model: double\nk_s: 1\n")
+    for params, reason in (
+        ([], "no link key"),
+        (["insecure:=true", f"parameter_file:={bad}"], "missing parameter"),
+    ):
+        args = ["--ros-args", "-p", "autostart:=true", "-p", "local_port:=27557"]
+        for p in params:
+            args += ["-p", p]
+        r = subprocess.run(
+            [str(exe), *args], env=ros_env, capture_output=True, text=True, timeout=60
+        )
+        assert r.returncode == 2 and reason in r.stdout + r.stderr, (r.stdout, r.stderr)
+        assert "BridgeNode: configure failed" in r.stdout + r.stderr

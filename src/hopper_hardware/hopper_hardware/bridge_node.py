@@ -99,6 +99,7 @@ class BridgeNode(LifecycleNode):
         self._wall_minus_mono = time.time() - time.monotonic()
         autostart = declare(self, "autostart", False, "configure and activate at start")
         self.core: BridgeCore | None = None
+        self._configure_error = ""
         self.sock: socket.socket | None = None
         self._lock = threading.Lock()
         self._rx_thread: threading.Thread | None = None
@@ -108,7 +109,12 @@ class BridgeNode(LifecycleNode):
         self._sub = None
         self.get_logger().info("hopper_bridge: unconfigured (configure opens the link)")
         if autostart:
+            # A failed configure (a bad parameter file, no key, a taken port) ends the process
+            # with its reason rather than leaving an unconfigured node running unnoticed.
+            self._configure_error = ""
             self.trigger_configure()
+            if self.core is None:
+                raise RuntimeError(f"configure failed: {self._configure_error or 'see above'}")
             self.trigger_activate()
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -117,13 +123,15 @@ class BridgeNode(LifecycleNode):
             params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
         except ParameterError as e:
             self.get_logger().error(str(e))
+            self._configure_error = str(e)
             return TransitionCallbackReturn.FAILURE
         self.params = params
         if self.key_file:
             try:
                 key = load_key(self.key_file)
             except KeyFileError as e:
-                self.get_logger().error(f"parameter 'key_file': {e}")
+                self._configure_error = f"parameter 'key_file': {e}"
+                self.get_logger().error(self._configure_error)
                 return TransitionCallbackReturn.FAILURE
         elif self.insecure:
             key = INSECURE_KEY
@@ -131,10 +139,11 @@ class BridgeNode(LifecycleNode):
                 "insecure: no link key, the board's frames are not authenticated"
             )
         else:
-            self.get_logger().error(
+            self._configure_error = (
                 "no link key: set parameter 'key_file' (a file of 64 hex digits, mode 0600), "
                 "or 'insecure:=true' to run unauthenticated; refusing to configure"
             )
+            self.get_logger().error(self._configure_error)
             return TransitionCallbackReturn.FAILURE
         try:
             peer = socket.gethostbyname(self.peer_host)
@@ -157,8 +166,9 @@ class BridgeNode(LifecycleNode):
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.sock.bind((self.local_host, self.local_port))
         except OSError as e:
-            self.get_logger().error(f"cannot open udp {self.local_host}:{self.local_port}: {e}")
-            self.sock = None
+            self._configure_error = f"cannot open udp {self.local_host}:{self.local_port}: {e}"
+            self.get_logger().error(self._configure_error)
+            self.sock = self.core = None
             return TransitionCallbackReturn.FAILURE
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
         self.pub_par = self.create_publisher(

@@ -250,4 +250,9 @@ def run_node(factory, args=None, **kwargs) -> None:
     """One node in its own process (see :func:`run_nodes`); ``--help`` prints the node
     module's docstring (its topics, services and parameters)."""
     usage = sys.modules[factory.__module__].__doc__ or factory.__doc__ or ""
-    run_nodes([lambda: factory(**kwargs)], args, usage=usage.strip())
+
+    def make():
+        return factory(**kwargs)
+
+    make.__name__ = getattr(factory, "__name__", "node")  # named in a failure message
+    run_nodes([make], args, usage=usage.strip())
