@@ -475,6 +475,9 @@ class HybridSimulator:
             gd = flow.Rd[flow.impact] @ X0
             gdd = flow.Rdd[flow.impact] @ X0
             closing = (np.abs(g) <= 1e-9) & (np.abs(gd) <= 1e-9) & (gdd < -1e-9)
+            released = _contact(self._just_fired) if self._just_fired in EVENT_RELEASE else None
+            if released is not None:  # not the contact that just released (its force was 0)
+                closing &= np.array([_contact(flow.kinds[i]) != released for i in flow.impact])
             if closing.any():
                 u_now = X0[IU] - kp * X0[1] - kd * X0[4]
                 new = self.model.consistent_domain(X0[:3], X0[3:6], u_now, tol=1e-12)
@@ -528,6 +531,14 @@ class HybridSimulator:
         just_fired, self._just_fired = self._just_fired, None
         if just_fired is not None:
             at_zero &= flow.kinds_arr != just_fired
+        # A contact that already closed and released at this very instant stays as it is for
+        # this step: where both would follow at once (a force at zero falling while the free
+        # gap closes, a degenerate point of the complementarity problem) it would otherwise
+        # chatter without time advancing.
+        now = [_contact(e.kind) for e in self.events[-4:] if e.t == self.t]
+        chatter = {c for c in now if c is not None and now.count(c) >= 2}
+        if chatter:
+            at_zero &= np.array([_contact(k) not in chatter for k in flow.kinds])
         armed[0] |= at_zero
         cross = armed & (Ge <= 0)
         cand = armed & (Ge > 0) & (Ds < 0) & (De > 0)
@@ -543,8 +554,8 @@ class HybridSimulator:
             if flow.kinds[g_idx] == "apex":
                 continue
             tau = _reentry(flow.RT[g_idx] @ Xs[0], h, flow.tol[g_idx])
-            if tau is None or (tau == 0.0 and _contact(flow.kinds[g_idx]) == _contact(just_fired)):
-                continue  # the contact that just changed: no instant reversal (no Zeno loop)
+            if tau is None or (tau == 0.0 and _contact(flow.kinds[g_idx]) in chatter):
+                continue  # no instant reversal of a contact that chatters (no Zeno loop)
             reentry[int(g_idx)] = tau
             cross[0, g_idx] = True
         # Jump crossings at grid points (a force guard jumping with u).
@@ -599,6 +610,9 @@ class HybridSimulator:
         if len(ev) >= 50 and ev[-50].t == self.t:
             kinds = sorted({e.kind for e in ev[-50:]})
             raise RuntimeError(f"50 events at t = {self.t:.9f} s without progress: {kinds}")
+        if len(ev) >= 500 and ev[-1].t - ev[-500].t < 1e-6:
+            kinds = sorted({e.kind for e in ev[-500:]})
+            raise RuntimeError(f"500 events within 1 us at t = {self.t:.9f} s (Zeno): {kinds}")
 
     def _fire(self, flow: _Flow, g_idx: int, Xev: np.ndarray, kp, kd, record, max_apex):
         """Apply the event of guard g_idx at state Xev (time self.t)."""

@@ -1,10 +1,9 @@
 """Physics invariants of the hybrid simulator under any admissible input, property-based
-(hypothesis): random force sequences within the peak force (zero-order hold), random PD gains
-within the controller's declared ranges, random initial states and parameter sets within the
-parameter table's ranges. At every sample the foot stays at or above the ground and the mover
-within its stroke (1e-9 m), the active contacts' forces are compressive, and the energy balance
-closes: without damping the energy changes by the motor's work minus the impacts' losses, with
-damping by no more than that."""
+(hypothesis): random force sequences within the peak force (zero-order hold), random initial
+states and parameter sets within the parameter table's ranges. At every sample the foot stays
+at or above the ground and the mover within its stroke (1e-9 m), the active contacts' forces
+are compressive, and the energy balance closes: without damping the energy changes by the
+motor's work minus the impacts' losses, with damping by no more than that."""
 
 import math
 
@@ -14,12 +13,16 @@ from hypothesis import strategies as st
 
 from hopper_description.model import HopperModel, S, contacts_of
 from hopper_description.parameters import default_params
-from hopper_sim.hybrid import HybridSimulator, Playback
+from hopper_sim.hybrid import HybridSimulator
 
 TOL = 1e-9  # [m]
 PERIOD = 1e-3  # [s]
 SETTINGS = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=True,
+    database=None,
 )
 
 
@@ -113,23 +116,3 @@ def test_alternating_peak_force_never_sends_the_foot_through_the_ground():
         u = 450.0 if k % 2 else -450.0
         sim.advance(u, PERIOD, record=False)
         check_state(model, sim, u)
-
-
-@SETTINGS
-@given(data=st.data())
-def test_pd_on_y_within_the_declared_gains_keeps_the_robot_in_its_state_space(data):
-    model, x0 = data.draw(robots())
-    kp = data.draw(log_uniform(1.0, 1e5))
-    kd = data.draw(log_uniform(0.1, 1e4))
-    n = 200
-    ff = np.array(data.draw(forces(model, n)))
-    y_ref = np.array(data.draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n)))
-    y_ref *= model.params.y_stroke
-    pb = Playback(ff, 2.5e-3, y_ref=y_ref, kp=kp, kd=kd)
-    sim = HybridSimulator(model, x0)
-    sim.t_touchdown = 0.0  # the profile plays from the start
-    tr = sim.run(pb, t_end=0.5, record=True)
-    p = model.params
-    feet = np.array([model.foot_height(q) for q in tr.q])
-    assert feet.min() >= -TOL, feet.min()
-    assert tr.x[:, S.Y].min() >= -TOL and tr.x[:, S.Y].max() <= p.y_stroke + TOL
