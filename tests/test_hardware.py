@@ -399,6 +399,8 @@ def test_lifecycle_gates_actuation(ros_env, ros):
         assert not board.frames and not states  # unconfigured: the link is closed
         assert change(Transition.TRANSITION_CONFIGURE)
         assert spin_until(ros, lambda: len(states) > 20, 10.0)  # configured: states flow
+        # The board measures positions only: "not measured" is an empty velocity array.
+        assert len(states[-1].position) == 3 and len(states[-1].velocity) == 0
         spin_until(ros, lambda: pub.get_subscription_count() > 0, 10.0)
 
         def drive(seconds):

@@ -37,12 +37,14 @@ def params_from_msg(msg: HopperParameters) -> HopperParams:
 
 def joint_state_msg(stamp, positions, velocities, force: float) -> JointState:
     """The robot interface's sample: q [m], q' [m/s] (NaN where not measured) in the model's
-    joint order, the motor force [N] as the mover joint's effort."""
+    joint order, the motor force [N] as the mover joint's effort. No velocity measured at all
+    (the board's encoders) is an empty velocity array, the JointState convention."""
     js = JointState()
     js.header.stamp = stamp
     js.name = list(JOINT_NAMES)
     js.position = [float(v) for v in positions]
-    js.velocity = [float(v) for v in velocities]
+    vel = [float(v) for v in velocities]
+    js.velocity = [] if all(v != v for v in vel) else vel  # v != v: NaN
     js.effort = [0.0, float(force), 0.0]
     return js
 
