@@ -110,6 +110,7 @@ class SimulatorNode(Node):
         self.chain = chain  # a control chain answering every sample in this process, or None
         self._lock = threading.Lock()  # the core: loop thread and executor (commands, services)
         self._started = self.mode == "realtime"
+        self._chain_answered = False  # real time with a chain: held until its first answer
         self._ready_since = None
         self._last_msgs = None  # (clock, joint_states, ground_truth) of the newest sample
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
@@ -199,9 +200,14 @@ class SimulatorNode(Node):
                 core.watchdog(time.monotonic() - self._last_cmd_wall)
             else:
                 cmd = self.chain(stamp_msg, core.t, pos, vel, core.force)
-                if cmd is None:  # the chain has no parameters yet: motor off
+                if cmd is None:
+                    # The chain has no parameters or trajectory yet: the robot is held at its
+                    # starting apex (as a user holds it) instead of falling uncontrolled.
                     core.command(0.0, enabled=False)
+                    if not self._chain_answered:
+                        return
                 else:
+                    self._chain_answered = True
                     core.command_for(cmd.force, cmd.enabled, core.k)
             self.publish_events(core.step())
 
