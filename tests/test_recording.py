@@ -20,6 +20,13 @@ RECORD = ROOT / "install/hopper_bringup/lib/hopper_bringup/record"
 SIM_SECONDS = 60.0  # of simulated time at 1 kHz
 
 
+def start_recorder(env, *args):
+    """A recorder process, once its subscriptions are up."""
+    p = subprocess.Popen([str(RECORD), *args], env=env, stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().startswith("record: writing")
+    return p
+
+
 def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     bag = tmp_path / "run"
     hops = int(SIM_SECONDS / 0.57) + 1
@@ -144,13 +151,7 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
 
 def test_sigterm_leaves_a_readable_bag(ros_env, tmp_path):
     bag = tmp_path / "b"
-    p = subprocess.Popen(
-        [str(RECORD), "--out", str(bag), "--storage", "sqlite3"],
-        env=ros_env,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    assert p.stdout.readline().startswith("record: writing")
+    p = start_recorder(ros_env, "--out", str(bag), "--storage", "sqlite3")
     time.sleep(1.0)
     p.send_signal(signal.SIGTERM)
     assert p.wait(20) == 0
@@ -179,13 +180,7 @@ def test_a_killed_recorder_leaves_a_bag_that_is_reindexed_and_analyzed(ros_env, 
     from hopper_ros.node_util import qos_stream
 
     bag = tmp_path / "killed"
-    rec = subprocess.Popen(
-        [str(RECORD), "--out", str(bag), "--topics", "joint_states,hop_state"],
-        env=ros_env,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    assert rec.stdout.readline().startswith("record: writing")
+    rec = start_recorder(ros_env, "--out", str(bag), "--topics", "joint_states,hop_state")
     pub = ros.create_publisher(JointState, "joint_states", qos_stream())
     deadline = time.monotonic() + 20
     while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -223,13 +218,7 @@ def test_a_killed_recorder_leaves_a_bag_that_is_reindexed_and_analyzed(ros_env, 
     assert first == sorted(first) and first[0] < rate  # in order, from the start
     # analyze_bag finishes such a bag by itself.
     bag2 = tmp_path / "killed2"
-    rec2 = subprocess.Popen(
-        [str(RECORD), "--out", str(bag2), "--topics", "joint_states,hop_state"],
-        env=ros_env,
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    assert rec2.stdout.readline().startswith("record: writing")
+    rec2 = start_recorder(ros_env, "--out", str(bag2), "--topics", "joint_states,hop_state")
     time.sleep(1.5)
     rec2.send_signal(signal.SIGKILL)
     rec2.wait(timeout=10)
