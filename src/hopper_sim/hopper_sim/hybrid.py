@@ -24,6 +24,7 @@ optionally with continuous PD on y toward a reference, folded exactly into the f
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,7 @@ NX = 9  # augmented state size
 IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
 CHUNK = 64  # grid steps propagated at once
 TAYLOR_TERMS = 20
+CACHE_LENGTHS = 16  # step lengths whose exponential tables a flow keeps
 MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
 
 
@@ -182,6 +184,7 @@ class _Flow:
         self.release = [i for i, k in enumerate(kinds) if k in EVENT_RELEASE]
         self.impact = [i for i, k in enumerate(kinds) if k in EVENT_IMPACT]
         self.is_release = np.array([k in EVENT_RELEASE for k in kinds])
+        self.is_impact = np.array([k in EVENT_IMPACT for k in kinds])
         self.rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-9)
         T = np.empty((TAYLOR_TERMS, NX, NX))
         T[0] = np.eye(NX)
@@ -189,8 +192,10 @@ class _Flow:
             T[m] = Ab @ T[m - 1] / m
         self.T = T
         self.RT = np.einsum("gi,mij->gmj", self.R, T)  # guard Taylor rows
-        self._chunks: dict[float, tuple] = {}
-        self._steps: dict[float, np.ndarray] = {}
+        # Bounded caches (oldest out): a split step's length differs after each event, so an
+        # unbounded table per length (~0.5 MB each) would grow with the number of events.
+        self._chunks: OrderedDict[float, tuple] = OrderedDict()
+        self._steps: OrderedDict[float, np.ndarray] = OrderedDict()
 
     def step_matrix(self, h: float) -> np.ndarray:
         """expm(A_bar h), cached per step length."""
@@ -198,6 +203,10 @@ class _Flow:
         E = self._steps.get(key)
         if E is None:
             E = self._steps[key] = scipy.linalg.expm(self.A_bar * h)
+            if len(self._steps) > CACHE_LENGTHS:
+                self._steps.popitem(last=False)
+        else:
+            self._steps.move_to_end(key)
         return E
 
     def max_step(self) -> float:
@@ -221,6 +230,10 @@ class _Flow:
             Ks = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IS], 0.0)
             tab = (P, Ku, Ks)
             self._chunks[key] = tab
+            if len(self._chunks) > CACHE_LENGTHS:
+                self._chunks.popitem(last=False)
+        else:
+            self._chunks.move_to_end(key)
         return tab
 
     def taylor(self, X: np.ndarray) -> np.ndarray:
@@ -422,7 +435,13 @@ class HybridSimulator:
 
     def run(self, inputs, t_end: float, max_apex: int | None = None, record: bool = True):
         """Simulate until ``t_end`` [s] or the ``max_apex``-th apex; returns the trajectory."""
+        passes, mark = 0, self.t  # progress check: 10^4 passes must move time by 1 us
         while t_end - self.t > 1e-12:
+            passes += 1
+            if passes % 10_000 == 0:
+                if self.t - mark < 1e-6:
+                    self._stall(t_end)
+                mark = self.t
             if max_apex is not None and self.n_apex >= max_apex:
                 break
             origin, h = inputs.grid(self.t_touchdown)
@@ -445,6 +464,12 @@ class HybridSimulator:
             n = int(np.argmin(same)) if not same.all() else n
             self._segment(h, u[:n], s[:n], kp[0], kd[0], record, max_apex, chunk=True)
         return self.trajectory()
+
+    def _stall(self, t_end):
+        raise RuntimeError(
+            f"no progress at t = {self.t:.12f} s (to {t_end} s): 10000 passes moved time by "
+            "less than 1 us"
+        )
 
     # -- core ---------------------------------------------------------------------------------
     def _segment(self, h, us, ss, kp, kd, record, max_apex=None, chunk=False):
@@ -562,6 +587,10 @@ class HybridSimulator:
         jump = np.zeros_like(cross)
         if K > 1:
             jump[1:] = (Ge[:-1] > 0) & (Gs[1:] <= 0)
+            # A gap that left zero by less than its tolerance in the first step (a contact
+            # released while the other forces already turn to press it back) is not armed by
+            # its sign; a gap of an open contact must never end a step below zero.
+            cross[1:] |= flow.is_impact & ~armed[1:] & (Ge[1:] < -flow.tol)
         steps_with = np.flatnonzero(cross.any(axis=1) | jump.any(axis=1))
         k_ev = int(steps_with[0]) if len(steps_with) else K
         # Accept the steps before the event.

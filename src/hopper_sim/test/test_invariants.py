@@ -11,9 +11,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hopper_description.model import HopperModel, S, contacts_of
+from hopper_description.model import Domain, HopperModel, S, contacts_of
 from hopper_description.parameters import default_params
-from hopper_sim.hybrid import HybridSimulator
+from hopper_sim.hybrid import HybridSimulator, Playback
 
 TOL = 1e-9  # [m]
 PERIOD = 1e-3  # [s]
@@ -116,3 +116,40 @@ def test_alternating_peak_force_never_sends_the_foot_through_the_ground():
         u = 450.0 if k % 2 else -450.0
         sim.advance(u, PERIOD, record=False)
         check_state(model, sim, u)
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=True,
+    database=None,
+)
+@given(data=st.data())
+def test_pd_gains_within_their_declared_ranges_keep_every_sample_physical(data):
+    """Continuous playback with a PD loop on the mover (kp up to 1e5 N/m, kd up to 1e4 N s/m,
+    the controller's declared ranges) toward a random reference within the stroke, from a
+    random flight state: every recorded sample (grid points and both sides of each event)
+    keeps the foot above the ground and the mover within its stroke, and every active contact
+    force is compressive at the force the loop applies there."""
+    model, x0 = data.draw(robots())
+    p = model.params
+    n = data.draw(st.integers(2, 40))
+    forces = data.draw(st.lists(st.floats(-p.f_peak, p.f_peak), min_size=n, max_size=n))
+    y_ref = np.array(data.draw(st.lists(st.floats(0.0, 1.0), min_size=n, max_size=n)))
+    kp, kd = data.draw(st.floats(0.0, 1e5)), data.draw(st.floats(0.0, 1e4))
+    step = data.draw(st.floats(1e-3, 1e-2))
+    playback = Playback(forces, step, y_ref=y_ref * p.y_stroke, kp=kp, kd=kd)
+    sim = HybridSimulator(model, x0)
+    traj = sim.run(playback, 1.0)
+    assert traj.t[-1] >= 1.0 - 1e-9  # the run reached its end
+    heights = np.array([model.foot_height(q) for q in traj.q])
+    assert heights.min() >= -TOL, ("foot below the ground", heights.min())
+    assert traj.q[:, S.Y].min() >= -TOL and traj.q[:, S.Y].max() <= p.y_stroke + TOL
+    # The side of a release before it (same instant, the next domain follows) holds the new
+    # force on the old contacts: that is where a force turns tensile and the contact opens.
+    before = np.append((np.diff(traj.t) == 0) & (np.diff(traj.domain) != 0), False)
+    for x, u, d in zip(traj.x[~before], traj.u[~before], traj.domain[~before], strict=True):
+        lam = model.contact_forces(x[:3], x[3:], u, Domain(d))
+        for c in contacts_of(Domain(d)):
+            assert lam[c] >= -1e-6 * max(1.0, p.f_peak, kp * p.y_stroke), ("tensile", c, lam, x)
