@@ -51,7 +51,10 @@ def run_drop(height: float, seconds: float, bag: Path, model: str, params, env) 
         sup.stop()
         node.destroy_node()
     print(f"drop_test: {height:.3f} m -> {bag} ({t_sim[0]:.2f} s simulated)", flush=True)
-    return 0 if not sup.failed() and t_sim[0] >= seconds else 1
+    failed = sup.failed()
+    if failed:
+        print(f"drop_test: processes ended badly: {failed}", file=sys.stderr)
+    return 0 if not failed and t_sim[0] >= seconds else 1
 
 
 def main(argv=None) -> int:

@@ -125,6 +125,8 @@ class Supervisor:
         try:
             return p.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGUSR1)  # the nodes print their threads' stacks on it
+            time.sleep(0.5)
             p.kill()
             return "killed"
 

@@ -4,6 +4,7 @@ cleanly on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -136,6 +137,8 @@ def init_ros(args=None):
     shut down in order (rclpy's handler shuts the context down under a running callback)."""
     from rclpy.signals import SignalHandlerOptions
 
+    faulthandler.enable()  # a crash in the middleware (SIGSEGV, SIGABRT) prints where it was
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # a stalled node: where it is
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
 
 
