@@ -140,3 +140,35 @@ def test_estimator_without_the_spring_sensor(ros_env, traj_dir, tmp_path):
     e = s["estimator"]
     assert e["domain_agreement"] >= 0.97, e
     assert e["touchdown_delay_s_max"] <= 6e-3, e
+
+
+def test_two_namespaced_robots_hop_side_by_side(ros_env, ros, traj_dir, tmp_path):
+    """Two lockstep graphs in one DDS domain, each in its namespace with its own clock: both
+    hold the target, neither sees the other's samples, and there is no shared /clock."""
+    import time
+
+    optimize = ROOT / "install/hopper_planning/lib/hopper_planning/optimize"
+    subprocess.run(  # the trajectory first, not twice at once
+        [str(optimize), "--clearance", "0.3", "--out", str(traj_dir)], env=ros_env, check=True
+    )
+    runs = {}
+    for ns in ("robot1", "robot2"):
+        out = tmp_path / f"{ns}.json"
+        cmd = [str(BRINGUP), "--namespace", ns, "--hops", "6", "--composed", "--no-evaluate"]
+        cmd += ["--trajectory-dir", str(traj_dir), "--json", str(out), "--timeout", "200"]
+        runs[ns] = (subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, text=True), out)
+    seen = set()
+    t0 = time.monotonic()
+    while any(p.poll() is None for p, _ in runs.values()) and time.monotonic() - t0 < 230:
+        seen |= {name for name, _ in ros.get_topic_names_and_types()}
+        clock_publishers = ros.count_publishers("/clock")
+        assert clock_publishers == 0, "a graph publishes the shared /clock"
+        time.sleep(0.2)
+    for ns, (p, out) in runs.items():
+        stdout = p.communicate(timeout=30)[0]
+        assert p.returncode == 0, stdout[-3000:]
+        s = json.loads(out.read_text())
+        apexes = [h["apex_clearance_true_m"] for h in s["hops"] if h["hop"] >= 2]
+        assert len(apexes) >= 4 and all(abs(a - 0.3) < 0.01 for a in apexes), (ns, apexes)
+        assert {f"/{ns}/clock", f"/{ns}/joint_states", f"/{ns}/hop_state"} <= seen, seen
+    assert "/joint_states" not in seen

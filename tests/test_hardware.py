@@ -36,7 +36,7 @@ from hopper_hardware.wire import (
     encode_sensor,
 )
 from hopper_msgs.msg import ActuatorCommand
-from hopper_ros.node_util import qos_best_effort, qos_reliable
+from hopper_ros.node_util import qos_best_effort, qos_reliable, stamp_to_float
 
 ROOT = Path(__file__).resolve().parents[1]
 BRIDGE = ROOT / "install/hopper_hardware/lib/hopper_hardware/bridge_node"
@@ -287,6 +287,8 @@ def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
     spin_until(ros, lambda: False, 0.3)
     heights = [round(s.position[0] / RES) for s in states]
     assert 99999 not in heights  # nothing corrupted, foreign or stale was published
+    # The hardware's clock convention: every stamp is system time (no /clock).
+    assert abs(stamp_to_float(states[-1].header.stamp) - time.time()) < 2.0
     assert len(states) == sent["valid"]
     c = bridge_counters(ros, bridge["diags"])
     spoiled = sum(int(c[k]) for k in ("rx_auth", "rx_malformed", "rx_version", "rx_session"))

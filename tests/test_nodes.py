@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rosutil import spin_until
+from sensor_msgs.msg import JointState
 
 from hopper_msgs.msg import ActuatorCommand, HopperParameters, HopState
 from hopper_ros.node_util import qos_best_effort, qos_latched, stamp_to_float
@@ -109,6 +110,44 @@ def test_realtime_watchdog_zeroes_the_force_when_commands_stop(ros_env, ros):
         assert stop(sim) in (0, -2)
 
 
+def test_clock_convention_of_the_simulator_in_both_modes(ros_env, ros):
+    """Lockstep: every stamp is simulated time and /clock carries it. Real time (the default,
+    like the hardware bridge): every stamp is system time and there is no /clock."""
+    from rosgraph_msgs.msg import Clock
+
+    clock, states = [], []
+    ros.create_subscription(Clock, "/clock", clock.append, 100)
+    ros.create_subscription(JointState, "joint_states", states.append, qos_best_effort(100))
+    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0")
+    try:
+        assert spin_until(ros, lambda: len(states) > 3 and clock)
+        last = stamp_to_float(states[-1].header.stamp)
+        assert last < 100.0  # simulated time from 0
+        ticks = {stamp_to_float(c.clock) for c in clock}
+        assert {stamp_to_float(m.header.stamp) for m in states} <= ticks
+    finally:
+        assert stop(sim) in (0, -2)
+    clock.clear()
+    states.clear()
+    sim = start(SIM, ros_env)  # the default: real time
+    try:
+        assert spin_until(ros, lambda: len(states) > 100)
+        lag = time.time() - stamp_to_float(states[-1].header.stamp)
+        assert abs(lag) < 1.0, lag  # system time
+        assert not clock and ros.count_publishers("/clock") == 0
+        from hopper_msgs.srv import ResetSimulation
+
+        before = stamp_to_float(states[-1].header.stamp)
+        req = ResetSimulation.Request(apex_clearance=0.2, parameter_file="")
+        assert call(ros, ResetSimulation, "hopper_sim/reset", req).success
+        n = len(states)
+        assert spin_until(ros, lambda: len(states) > n + 10)
+        after = [stamp_to_float(m.header.stamp) for m in states[n:]]
+        assert min(after) > before, (before, min(after))  # a reset never sends time back
+    finally:
+        assert stop(sim) in (0, -2)
+
+
 def test_out_of_range_parameter_is_refused(ros_env, ros):
     mon = start(MONITOR, ros_env)
     try:
@@ -144,6 +183,9 @@ def call(node, srv_type, name, req, timeout=15.0):
     return fut.result()
 
 
+PERTURB = "hopper_sim/perturb"
+
+
 def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
     from hopper_msgs.srv import Perturb, ResetSimulation
 
@@ -154,7 +196,7 @@ def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
         r = call(
             ros,
             ResetSimulation,
-            "reset",
+            "hopper_sim/reset",
             ResetSimulation.Request(apex_clearance=0.2, parameter_file=""),
         )
         assert r.success, r.message
@@ -162,14 +204,14 @@ def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
         bad = call(
             ros,
             ResetSimulation,
-            "reset",
+            "hopper_sim/reset",
             ResetSimulation.Request(apex_clearance=5.0, parameter_file=""),
         )
         assert not bad.success and "apex_clearance" in bad.message
         bad = call(
             ros,
             ResetSimulation,
-            "reset",
+            "hopper_sim/reset",
             ResetSimulation.Request(apex_clearance=0.2, parameter_file="/nonexistent.yaml"),
         )
         assert not bad.success and "cannot read" in bad.message
@@ -188,7 +230,7 @@ def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
             f.write_bytes(data)
         for name in ("big.yaml", "bin.yaml", "keys.yaml"):
             req = ResetSimulation.Request(apex_clearance=0.2, parameter_file=str(tmp_path / name))
-            bad = call(ros, ResetSimulation, "reset", req)
+            bad = call(ros, ResetSimulation, "hopper_sim/reset", req)
             assert not bad.success and bad.message, (name, bad.message)
         params = []
         ros.create_subscription(HopperParameters, "robot_parameters", params.append, qos_latched())
@@ -196,15 +238,24 @@ def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
         req = ResetSimulation.Request(
             apex_clearance=5.0, parameter_file=str(tmp_path / "other.yaml")
         )
-        bad = call(ros, ResetSimulation, "reset", req)  # refused: the parameters stay
+        bad = call(ros, ResetSimulation, "hopper_sim/reset", req)  # refused: the parameters stay
         assert not bad.success and "apex_clearance" in bad.message
         spin_until(ros, lambda: False, timeout=0.5)
         assert all(abs(m.k_s - 7400.0) < 1e-9 for m in params), [m.k_s for m in params]
-        ok = call(ros, Perturb, "perturb", Perturb.Request(dq=[0.01, 0.0, 0.0], dqd=[0.0] * 3))
+        ok = call(
+            ros, Perturb, "hopper_sim/perturb", Perturb.Request(dq=[0.01, 0.0, 0.0], dqd=[0.0] * 3)
+        )
         assert ok.success
-        nan = call(ros, Perturb, "perturb", Perturb.Request(dq=[math.nan, 0.0, 0.0], dqd=[0.0] * 3))
+        nan = call(
+            ros,
+            Perturb,
+            "hopper_sim/perturb",
+            Perturb.Request(dq=[math.nan, 0.0, 0.0], dqd=[0.0] * 3),
+        )
         assert not nan.success
-        fast = call(ros, Perturb, "perturb", Perturb.Request(dq=[0.0] * 3, dqd=[1e3, 0.0, 0.0]))
+        fast = call(
+            ros, Perturb, "hopper_sim/perturb", Perturb.Request(dq=[0.0] * 3, dqd=[1e3, 0.0, 0.0])
+        )
         assert not fast.success and "dqd" in fast.message
         n = len(truth)
         assert spin_until(ros, lambda: len(truth) > n + 10)  # still running

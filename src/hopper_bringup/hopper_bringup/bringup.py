@@ -47,7 +47,7 @@ from hopper_planning.optimize import ensure_trajectory
 from hopper_ros.node_util import qos_best_effort
 
 from .evaluation import RunEvaluation
-from .graph import GraphOptions, build_graph
+from .graph import GraphOptions, build_graph, namespace_remaps, ros_args
 from .supervisor import StartError, Supervisor
 from .watcher import Watcher
 
@@ -134,6 +134,12 @@ def parse_args(argv=None):
         help="SCHED_FIFO priority of the robot's loop thread and the board emulator (0: none; "
         "default 50 in real time; refused without the permission, said on diagnostics)",
     )
+    ap.add_argument(
+        "--namespace",
+        default="",
+        help="the graph's namespace (its nodes, topics, services and /clock): several robots "
+        "side by side on one machine",
+    )
     ap.add_argument("--trajectory-dir", type=Path, default=Path("out/trajectories"))
     ap.add_argument("--json", type=Path, help="write the summary as JSON")
     ap.add_argument("--record", type=Path, help="record the run into this bag directory")
@@ -210,6 +216,7 @@ def options(a) -> GraphOptions:
         truth_listeners=int(a.evaluate),
         rt_priority=a.rt_priority,
         composed=a.composed,
+        namespace=a.namespace,
     )
 
 
@@ -226,7 +233,10 @@ def main(argv=None) -> int:
     # lockstep the first apex can come within a second of the start.
     # Ctrl-C or SIGTERM ends the run, not the process: the graph is stopped in order and the
     # summary still printed and written (rclpy's own handler would raise mid-spin).
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(
+        args=ros_args({}, namespace_remaps(o.namespace)),
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
     interrupted: list[str] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda num, _f: interrupted.append(signal.Signals(num).name))

@@ -32,10 +32,14 @@ class NodeSpec:
     args: list[str] = field(default_factory=list)  # plain arguments (processes without ROS args)
     node_name: str | None = None  # the ROS node, for lifecycle transitions
     lifecycle: bool = False  # configured and activated by the supervisor
+    remaps: list[str] = field(default_factory=list)  # ROS remapping rules (--ros-args -r)
+    ros: bool = True  # a ROS process (takes --ros-args); the board emulator is not
 
     def command(self) -> list[str]:
         cmd = [*executable(self.package, self.executable), *self.args]
-        return cmd + ros_args(self.parameters) if self.parameters else cmd
+        if not self.ros or not (self.parameters or self.remaps):
+            return cmd
+        return cmd + ros_args(self.parameters, self.remaps)
 
 
 def executable(pkg: str, exe: str) -> list[str]:
@@ -52,13 +56,22 @@ def executable(pkg: str, exe: str) -> list[str]:
     return [sys.executable, "-m", f"{pkg}.{exe}"]
 
 
-def ros_args(params: dict) -> list[str]:
+def ros_args(params: dict, remaps=()) -> list[str]:
     out = ["--ros-args"]
     for k, v in params.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
         out += ["-p", f"{k}:={v}"]
+    for r in remaps:
+        out += ["-r", r]
     return out
+
+
+def namespace_remaps(namespace: str) -> list[str]:
+    """The remapping rules that put a graph in ``namespace``: its nodes, and its clock (one
+    /clock per graph: robots side by side in lockstep each keep their own simulated time)."""
+    ns = namespace.strip("/")
+    return [f"__ns:=/{ns}", f"/clock:=/{ns}/clock"] if ns else []
 
 
 @dataclass
@@ -98,6 +111,7 @@ class GraphOptions:
     truth_listeners: int = 0  # ground_truth subscribers the lockstep start waits for
     monitor: bool = True
     composed: bool = False
+    namespace: str = ""  # the graph's namespace ("" : the root), its clock with it
 
 
 def build_graph(o: GraphOptions) -> list[NodeSpec]:
@@ -120,7 +134,9 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             *(["--rt-priority", str(min(99, o.rt_priority + 10))] if o.rt_priority else []),
             *o.emulator_args,
         ]
-        specs.append(NodeSpec("board", "hopper_hardware", "hardware_emulator", args=args))
+        specs.append(
+            NodeSpec("board", "hopper_hardware", "hardware_emulator", args=args, ros=False)
+        )
     if o.record:
         args = ["--out", str(o.record), "--storage", o.storage]
         args += ["--counts", f"{o.record}.counts.json"]
@@ -172,8 +188,12 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
         mon = {"target_clearance": o.clearance, **common}
         specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
     if o.loop == "chained":
-        return compose(specs, o.backend, CHAINED, ["--chain"])
-    return compose(specs, o.backend, COMPOSABLE) if o.composed else specs
+        specs = compose(specs, o.backend, CHAINED, ["--chain"])
+    elif o.composed:
+        specs = compose(specs, o.backend, COMPOSABLE)
+    for s in specs:
+        s.remaps = namespace_remaps(o.namespace)
+    return specs
 
 
 def compose(specs: list[NodeSpec], backend: str, roles, extra=()) -> list[NodeSpec]:

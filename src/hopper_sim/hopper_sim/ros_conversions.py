@@ -29,11 +29,12 @@ def truth_msg(truth: Truth, stamp) -> HopState:
     return s
 
 
-def true_event_msg(event, model) -> HopEvent:
-    """A true event of the simulator (its exact time and state after it)."""
+def true_event_msg(event, model, epoch: float = 0.0) -> HopEvent:
+    """A true event of the simulator (its exact time and state after it), stamped
+    ``epoch`` [s] + its simulated time."""
     x = event.x_plus
     e = HopEvent()
-    e.header.stamp = time_msg(event.t)
+    e.header.stamp = time_msg(epoch + event.t)
     e.header.frame_id = "world"
     e.event = EVENT_CODES[event.kind]
     e.hop_index = event.hop

@@ -94,9 +94,11 @@ class SimulatorCore:
         self._X = np.zeros(9)
         self._X[8] = 1.0
         self.limits = ActuatorLimits(params)
-        self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
+        # A reload keeps the time running: clocks and stamps never go back.
+        self.k = getattr(self, "k", 0)  # samples since the start
+        x0 = apex_state(self.model, clearance)
+        self.sim = HybridSimulator(self.model, x0, t0=self.t)
         self.sim.max_events = 100  # memory stays flat over any number of hops
-        self.k = 0  # samples since the start
         self.force = 0.0  # [N] applied
         self.apexes = 0
         if hasattr(self, "sensors"):  # a reload: the encoders of the new parameters

@@ -9,13 +9,18 @@ Publishes (relative names):
   ground_truth/events  hopper_msgs/HopEvent  true touchdowns, apexes and kicks (exact times and
                     states): an evaluation needs no 1 kHz stream for them. qos_events.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
-  /clock            rosgraph_msgs/Clock     lockstep mode only.
+  /clock            rosgraph_msgs/Clock     lockstep mode only (remap it per robot: one clock
+                    per graph, see the bringup's --namespace).
   /diagnostics      diagnostic_msgs/DiagnosticArray  command counters, mode, sim time.
 Subscribes:
   actuator/command  hopper_msgs/ActuatorCommand   best effort.
-Services:
-  reset             hopper_msgs/ResetSimulation   back to an apex at rest.
-  perturb           hopper_msgs/Perturb           add a state perturbation at the next apex.
+Services (under the node's name, e.g. /hopper_sim/reset):
+  ~/reset           hopper_msgs/ResetSimulation   back to an apex at rest; time runs on.
+  ~/perturb         hopper_msgs/Perturb           add a state perturbation at the next apex.
+
+Time: in lockstep every stamp is simulated time, published on /clock (the other nodes run with
+use_sim_time:=true); in real time (the default by hand, like the hardware bridge) every stamp
+is system time: the start's system time plus the simulated time, and there is no /clock.
 Parameters (read-only after start unless noted): model, parameter_file, mode (lockstep |
 realtime), control_period [s], initial_clearance [m], sensor_set (full | no_spring |
 positions), noise_scale, quantize, seed, watchdog_timeout [s] (realtime), resend_timeout [s]
@@ -69,7 +74,7 @@ class SimulatorNode(Node):
         model = declare(self, "model", "double", "shipped parameter set", ["double", "single"])
         p_file = declare(self, "parameter_file", "", "YAML parameter file (overrides model)")
         self.mode = declare(
-            self, "mode", "lockstep", "lockstep | realtime", ["lockstep", "realtime"]
+            self, "mode", "realtime", "lockstep | realtime", ["lockstep", "realtime"]
         )
         sensors = SensorConfig(
             sensor_set=declare(
@@ -107,6 +112,8 @@ class SimulatorNode(Node):
             self.get_logger().fatal(str(e))
             raise
         self.core = SimulatorCore(params, cfg)
+        # Stamps = epoch + simulated time: system time in real time, /clock time in lockstep.
+        self.epoch = 0.0 if self.mode == "lockstep" else time.time()
         self.chain = chain  # a control chain answering every sample in this process, or None
         self._lock = threading.Lock()  # the core: loop thread and executor (commands, services)
         self._started = self.mode == "realtime"
@@ -124,8 +131,8 @@ class SimulatorNode(Node):
             self.create_subscription(
                 ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
             )
-        self.create_service(ResetSimulation, "reset", self.on_reset)
-        self.create_service(Perturb, "perturb", self.on_perturb)
+        self.create_service(ResetSimulation, "~/reset", self.on_reset)
+        self.create_service(Perturb, "~/perturb", self.on_perturb)
         self.pub_par.publish(params_to_msg(params))
         self._last_cmd_wall = self._last_pub_wall = time.monotonic()
         self.create_timer(1.0, self.publish_diagnostics)
@@ -154,7 +161,7 @@ class SimulatorNode(Node):
         if self.mode == "realtime":
             enabled = msg.mode == ActuatorCommand.MODE_FORCE
             with self._lock:
-                core.command_for(msg.force, enabled, core.sample_index(stamp(msg)))
+                core.command_for(msg.force, enabled, core.sample_index(stamp(msg) - self.epoch))
             self._last_cmd_wall = time.monotonic()
         elif msg.source == ActuatorCommand.SOURCE_SAFE:
             core.safe_stop()  # the controller's own timeout: hold zero, step on a real answer
@@ -214,11 +221,11 @@ class SimulatorNode(Node):
     def publish_events(self, events):
         for e in events:
             if e.kind in ("touchdown", "apex", "perturbation"):
-                self.pub_gt_events.publish(true_event_msg(e, self.core.model))
+                self.pub_gt_events.publish(true_event_msg(e, self.core.model, self.epoch))
 
     def publish_state(self):
         core = self.core
-        stamp_msg = time_msg(core.t)
+        stamp_msg = time_msg(self.epoch + core.t)
         clock = Clock(clock=stamp_msg)
         if self.pub_clock is not None:
             self.pub_clock.publish(clock)
