@@ -7,7 +7,7 @@ from pathlib import Path
 
 import yaml
 
-from hopper_description.parameters import config_dir, default_params, load_params
+from hopper_description.parameters import config_dir, default_params, load_params, robot_fields
 
 ROOT = Path(__file__).resolve().parents[1]
 LIB = ROOT / "install/hopper_bringup/lib/hopper_bringup"
@@ -30,7 +30,7 @@ def test_fit_from_drop_bags_within_3_percent(ros_env, tmp_path):
         timeout=300,
     )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    start = yaml.safe_load((config_dir() / "double_spring.yaml").read_text())
+    start = robot_fields(yaml.safe_load((config_dir() / "double_spring.yaml").read_text()))
     start.update(k_p=8100 * 1.15, k_s=7400 * 0.9, c_b=1.5 * 1.4, c_p=4.9 * 0.7, c_s=5.6 * 1.3)
     (tmp_path / "start.yaml").write_text(yaml.safe_dump(start))
     bags = sorted(str(p) for p in (tmp_path / "drops").iterdir() if p.is_dir())

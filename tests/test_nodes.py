@@ -338,3 +338,54 @@ def test_a_stalled_node_still_exits_after_sigint(ros_env):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_robot_yaml_and_node_files_load_through_params_file(ros_env, ros, tmp_path):
+    """The shipped robot YAML is a ROS 2 parameter file: with --params-file the simulator takes
+    its fields (here k_s changed), next to the node's own installed parameter file. Every
+    package with a config/ folder installs files in it."""
+    from rcl_interfaces.srv import GetParameters
+
+    share = {p.parent.parent.name: p for p in (ROOT / "install").glob("*/share/*/config")}
+    assert share and all(any(d.glob("*.yaml")) for d in share.values()), share
+    robot = tmp_path / "robot.yaml"
+    text = (share["hopper_description"] / "double_spring.yaml").read_text()
+    robot.write_text(
+        text.replace("k_s: 7400.0", "k_s: 7000.0").replace("m_mover: 1.85", "m_mover: 1.9")
+    )
+    args = [str(SIM), "--ros-args", "--params-file", str(share["hopper_sim"] / "sim_node.yaml")]
+    args += ["--params-file", str(robot), "-p", "mode:=lockstep", "-p", "min_subscribers:=0"]
+    sim = subprocess.Popen(args, env=ros_env)
+    try:
+        params = []
+        ros.create_subscription(HopperParameters, "robot_parameters", params.append, qos_latched())
+        assert spin_until(ros, lambda: params)
+        assert abs(params[-1].k_s - 7000.0) < 1e-9 and abs(params[-1].k_p - 8100.0) < 1e-9
+        # robot_description: the URDF of that set, latched (a late subscriber gets it)
+        import xml.etree.ElementTree as ET
+
+        from std_msgs.msg import String
+
+        urdf = []
+        ros.create_subscription(String, "robot_description", urdf.append, qos_latched())
+        assert spin_until(ros, lambda: urdf)
+        mover = ET.fromstring(urdf[-1].data).find("link[@name='mover']/inertial/mass")
+        assert float(mover.get("value")) == 1.9
+        cli = ros.create_client(GetParameters, "/hopper_sim/get_parameters")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(GetParameters.Request(names=["k_s", "mode", "initial_clearance"]))
+        rclpy.spin_until_future_complete(ros, fut, timeout_sec=10.0)
+        k_s, mode, h = fut.result().values
+        assert (k_s.double_value, mode.string_value, h.double_value) == (7000.0, "lockstep", 0.3)
+    finally:
+        assert stop(sim) in (0, -2)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("k_s: 7400.0", "k_s: 1.0e9"))
+    r = subprocess.run(
+        [str(SIM), "--ros-args", "--params-file", str(bad)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode != 0 and "k_s" in r.stdout + r.stderr, r.stdout + r.stderr

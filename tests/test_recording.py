@@ -57,11 +57,14 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     counts = json.loads(Path(str(bag) + ".counts.json").read_text())
 
     # Independent reader: mcap + mcap-ros2-support decode every message, custom types too.
-    stamps, gt_stamps, apex_hops, per_topic = [], set(), [], {}
+    stamps, gt_stamps, apex_hops, per_topic, first = [], set(), [], {}, {}
     with open(bag / "run.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
             per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
+            stamp = getattr(getattr(msg, "header", None), "stamp", getattr(msg, "clock", None))
+            if stamp is not None and channel.topic not in first:
+                first[channel.topic] = stamp.sec + 1e-9 * stamp.nanosec
             if channel.topic == "/joint_states":
                 stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
             elif channel.topic == "/ground_truth":
@@ -71,9 +74,14 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     assert per_topic == counts  # the bag holds what the recorder received, nothing lost on disk
     k = np.round(np.array(stamps) / 1e-3).astype(int)
     unique = np.unique(k)
-    # Every control period of the run, none missing, in order (resends only repeat a period).
+    # Every control period of the run, none missing, in order, each once (a lockstep resend
+    # is the same sample again: the recorder keeps one).
     assert unique[0] == 0 and np.array_equal(unique, np.arange(unique[-1] + 1)), "gap"
-    assert np.all(np.diff(k) >= 0), "out of order"
+    assert np.all(np.diff(k) == 1), "out of order or repeated"
+    # From the first sample on: every per-sample topic starts at t = 0.
+    for topic in ("/joint_states", "/ground_truth", "/hop_state", "/actuator/command", "/clock"):
+        assert first[topic] == 0.0, (topic, first[topic])
+    assert per_topic["/robot_description"] == 1
     assert unique[-1] * 1e-3 >= SIM_SECONDS
     assert {round(v * 1e-3, 6) for v in unique} <= gt_stamps | {round(unique[-1] * 1e-3, 6)}
     # The apexes in the bag are the bringup's (hop 0, the starting apex, may or may not be seen
@@ -190,6 +198,7 @@ def test_a_killed_recorder_leaves_a_bag_that_is_reindexed_and_analyzed(ros_env, 
     sent = 0
     while time.monotonic() - t0 < seconds:
         m = JointState()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(sent * 2_000_000, 1_000_000_000)
         m.name = ["z_b", "y", "delta"]
         m.position = [float(sent), 0.0, 0.0]
         pub.publish(m)

@@ -39,6 +39,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.signals import SignalHandlerOptions
 
+from hopper_control.trajectory_file import default_trajectory_dir
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params, load_params
 from hopper_hardware.wire import write_key
@@ -140,7 +141,12 @@ def parse_args(argv=None):
         help="the graph's namespace (its nodes, topics, services and /clock): several robots "
         "side by side on one machine",
     )
-    ap.add_argument("--trajectory-dir", type=Path, default=Path("out/trajectories"))
+    ap.add_argument(
+        "--trajectory-dir",
+        type=Path,
+        default=default_trajectory_dir(),
+        help="trajectory files, made here before the graph starts (default: %(default)s)",
+    )
     ap.add_argument("--json", type=Path, help="write the summary as JSON")
     ap.add_argument("--record", type=Path, help="record the run into this bag directory")
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")

@@ -13,6 +13,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hopper_control.trajectory_file import default_trajectory_dir
+
 # The nodes that can share a process (composed mode), in start order.
 COMPOSABLE = ("robot", "estimator", "controller", "monitor")
 # The control-loop host: the robot interface calls the estimator and controller cores.
@@ -104,7 +106,7 @@ class GraphOptions:
     loop: str = "topics"  # topics | chained (the control-loop host in the robot's process)
     rt_priority: int = 0  # SCHED_FIFO priority of the robot's loop (0: none)
     perturb_every: int = 0
-    trajectory_dir: Path = Path("out/trajectories")
+    trajectory_dir: Path = field(default_factory=default_trajectory_dir)
     record: Path | None = None  # bag directory
     record_topics: str | None = None
     storage: str = "mcap"

@@ -42,6 +42,7 @@ SUITE_TOPICS = {
     "hop_state": ("hopper_msgs/msg/HopState", "stream"),
     "hop_events": ("hopper_msgs/msg/HopEvent", "events"),
     "robot_parameters": ("hopper_msgs/msg/HopperParameters", "latched"),
+    "robot_description": ("std_msgs/msg/String", "latched"),
     "poincare": ("hopper_msgs/msg/PoincareReport", "latched"),
     "/diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", "default"),
     "/clock": ("rosgraph_msgs/msg/Clock", "default"),
@@ -115,6 +116,7 @@ class Recorder:
         self.writer = Writer(out, version=9, storage_plugin=plugin)
         self.writer.open()
         self.counts: dict[str, int] = {}
+        self.repeats: dict[str, int] = {}  # samples sent again (lockstep resends), kept once
         self._subs = []
         for topic in topics or SUITE_TOPICS:
             if topic not in SUITE_TOPICS:
@@ -136,17 +138,32 @@ class Recorder:
                 else DurabilityPolicy.VOLATILE,
             )
             self.counts[name] = 0
+            per_sample = kind == "stream" or topic == "/clock"
             self._subs.append(
                 node.create_subscription(
-                    python_type(ros_type), topic, self._writer_for(conn, name), qos, raw=True
+                    python_type(ros_type),
+                    topic,
+                    self._writer_for(conn, name, per_sample),
+                    qos,
+                    raw=True,
                 )
             )
 
-    def _writer_for(self, conn, name):
+    def _writer_for(self, conn, name, per_sample: bool):
+        """The callback of one topic. On a per-sample topic (a stream, /clock) a message with
+        the stamp of the one before is the same sample sent again (a lockstep resend, or its
+        answer repeated): the bag keeps one message per sample, the repeats are counted."""
         write = self.writer.write
-        counts = self.counts
+        counts, repeats = self.counts, self.repeats
+        last = [b""]
 
         def on_raw(data: bytes):
+            if per_sample:
+                stamp = data[4:12]  # CDR: 4-byte encapsulation, then the stamp (sec, nanosec)
+                if stamp == last[0]:
+                    repeats[name] = repeats.get(name, 0) + 1
+                    return
+                last[0] = stamp
             write(conn, time.time_ns(), data)
             counts[name] += 1
 
@@ -289,7 +306,10 @@ def main(argv=None) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     for t, n in sorted(rec.counts.items()):
-        print(f"record: {t}: {n}")
+        repeated = rec.repeats.get(t, 0)
+        print(
+            f"record: {t}: {n}" + (f" ({repeated} repeated samples not kept)" if repeated else "")
+        )
     if a.counts:
         a.counts.write_text(json.dumps(rec.counts, indent=1))
     return 0

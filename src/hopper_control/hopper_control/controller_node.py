@@ -18,6 +18,7 @@ Services:   load_trajectory (hopper_msgs/LoadTrajectory): play another file from
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
@@ -42,7 +43,7 @@ from hopper_ros.ros_conversions import params_from_msg
 
 from .controller import SAFE_STOP, ControllerConfig, PlaybackController
 from .ros_conversions import command_msg
-from .trajectory_file import load_trajectory, trajectory_path
+from .trajectory_file import default_trajectory_dir, load_trajectory, trajectory_path
 
 
 class ControllerNode(Node):
@@ -51,7 +52,13 @@ class ControllerNode(Node):
             "hopper_controller",
             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
         )
-        self.dir = declare(self, "trajectory_dir", "out/trajectories", "trajectory files")
+        self.dir = declare(
+            self,
+            "trajectory_dir",
+            str(default_trajectory_dir()),
+            "trajectory files (a relative path is taken from the working directory)",
+        )
+        self.dir = str(Path(self.dir).expanduser().resolve())
         self.clearance = declare(
             self, "clearance", 0.3, "target foot clearance [m]", (0.05, 0.6), read_only=False
         )

@@ -25,6 +25,14 @@ FORMAT = "hopper_trajectory"
 VERSION = 1
 
 
+def default_trajectory_dir() -> Path:
+    """Where ``optimize`` writes and the controller looks by default, the same from any
+    working directory: ``$ROS_HOME/hopper/trajectories`` (``ROS_HOME`` defaults to ~/.ros)."""
+    import os
+
+    return Path(os.environ.get("ROS_HOME") or Path.home() / ".ros") / "hopper" / "trajectories"
+
+
 def trajectory_path(directory: str | Path, model: str, clearance: float) -> Path:
     """Where the trajectory of a model and foot clearance [m] lives: ``<model>_<H>.npz``."""
     return Path(directory) / f"{model}_{clearance:.2f}.npz"

@@ -196,7 +196,8 @@ def params_from_dict(data: dict[str, Any], source: str = "dict") -> HopperParams
 
 
 def load_params(path: str | Path) -> HopperParams:
-    """Load and validate a YAML parameter file (flat mapping: ``model`` and every table field)."""
+    """Load and validate a YAML parameter file: ``model`` and every table field, flat or in
+    the form of a ROS 2 parameter file (see :func:`robot_fields`)."""
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -208,7 +209,25 @@ def load_params(path: str | Path) -> HopperParams:
         data = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
     except (yaml.YAMLError, ValueError) as e:  # ValueError: an integer of over 4300 digits
         raise ParameterError(f"{path}: not valid YAML: {e}") from e
-    return params_from_dict(data, source=str(path))
+    return params_from_dict(robot_fields(data), source=str(path))
+
+
+def robot_fields(data: Any) -> Any:
+    """The parameter mapping of a file in either form: flat (``model`` and the fields), or a
+    ROS 2 parameter file (``<node or /**>: {ros__parameters: {...}}``, entries merged in file
+    order as ROS merges them; node parameters other than the robot's fields are left out)."""
+    if not (isinstance(data, dict) and data):
+        return data
+    entries = list(data.values())
+    if not all(isinstance(v, dict) and "ros__parameters" in v for v in entries):
+        return data
+    merged: dict[str, Any] = {}
+    for v in entries:
+        params = v["ros__parameters"]
+        if not isinstance(params, dict):
+            raise ParameterError(f"ros__parameters must be a mapping, got {type(params).__name__}")
+        merged.update(params)
+    return {k: v for k, v in merged.items() if k in SPEC or k == "model"}
 
 
 class _StrictLoader(yaml.SafeLoader):

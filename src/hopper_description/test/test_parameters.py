@@ -12,6 +12,7 @@ from hopper_description.parameters import (
     config_dir,
     default_params,
     load_params,
+    robot_fields,
     table_markdown,
 )
 
@@ -45,7 +46,7 @@ def _write(tmp_path, data):
 
 
 def _base():
-    return yaml.safe_load((config_dir() / "double_spring.yaml").read_text())
+    return robot_fields(yaml.safe_load((config_dir() / "double_spring.yaml").read_text()))
 
 
 @pytest.mark.parametrize(
@@ -93,7 +94,7 @@ def test_missing_and_unknown_fields(tmp_path):
 
 
 def test_single_model_rejects_parallel_spring(tmp_path):
-    data = yaml.safe_load((config_dir() / "single_spring.yaml").read_text())
+    data = robot_fields(yaml.safe_load((config_dir() / "single_spring.yaml").read_text()))
     data["k_p"] = 100.0
     with pytest.raises(ParameterError, match="k_p"):
         load_params(_write(tmp_path, data))
@@ -145,7 +146,7 @@ def test_single_spring_set_is_the_double_without_the_parallel_spring_and_its_dam
         (lambda t: t.replace("k_s: 7400.0", "k_s: " + "9" * 5000), "not valid YAML"),
         (lambda t: t + "\n1: 2\n", "parameter names must be text"),
         (lambda t: t + "\n[1, 2]: 3\n", "not valid YAML"),
-        (lambda t: t + "\nk_s: 7000.0\n", "key 'k_s' given twice"),
+        (lambda t: t.replace("k_s: 7400.0", "k_s: 7400.0\n    k_s: 7000.0"), "given twice"),
     ],
 )
 def test_hostile_files_give_a_clear_error(tmp_path, edit, match):
@@ -164,3 +165,18 @@ def test_binary_file_and_yaml_1_2_numbers(tmp_path):
     text = (config_dir() / "double_spring.yaml").read_text().replace("k_s: 7400.0", "k_s: 7e3")
     f.write_text(text)
     assert load_params(f).k_s == 7000.0  # YAML 1.2 reads 7e3 as a number
+
+
+def test_a_ros_parameter_file_form_loads_the_same_set(tmp_path):
+    """The shipped files are ROS 2 parameter files (``/**: ros__parameters:``); a flat file and
+    one addressed to a node hold the same set, node parameters beside the fields left out."""
+    flat = tmp_path / "flat.yaml"
+    flat.write_text(yaml.safe_dump(_base()))
+    node = tmp_path / "node.yaml"
+    node.write_text(
+        yaml.safe_dump({"hopper_sim": {"ros__parameters": {**_base(), "mode": "lockstep"}}})
+    )
+    shipped = default_params("double")
+    assert load_params(flat).as_dict() == load_params(node).as_dict() == shipped.as_dict()
+    top = yaml.safe_load((config_dir() / "double_spring.yaml").read_text())
+    assert list(top) == ["/**"] and "ros__parameters" in top["/**"]

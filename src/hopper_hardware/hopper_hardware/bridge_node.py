@@ -15,13 +15,15 @@ Publishes (relative names):
                     current x motor_k_force on the mover joint. qos_stream. Stamped with the
                     board's sample time mapped to this node's clock.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
+  robot_description std_msgs/String        the URDF of the parameter set; transient local.
   /diagnostics      diagnostic_msgs/DiagnosticArray  link state, every drop and fault counter,
                     thermal state, command latency (1 Hz).
 Subscribes:
   actuator/command  hopper_msgs/ActuatorCommand   best effort; MODE_DISABLED sends zero; the
                     command's stamp names the sample it answers (not subscribed when a control
                     chain runs in this process: the chain answers every sample directly).
-Parameters: model, parameter_file, peer_host, peer_port, local_host, local_port,
+Parameters: model, parameter_file, every field of the robot's parameter table (a robot YAML
+as --params-file), peer_host, peer_port, local_host, local_port,
   watchdog_timeout [s],
   link_timeout [s], spring_sensor, actuation_delay_periods (the board applies the answer to
   sample k at the start of period k + this; 0 = at once), autostart (configure + activate).
@@ -40,17 +42,21 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, State, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc
+from hopper_description.urdf import urdf_of
 from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.wire import F_ENABLED, INSECURE_KEY, KeyFileError, load_key
 from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import (
     declare,
+    declare_robot_parameters,
     qos_best_effort,
     qos_latched,
     qos_stream,
+    robot_parameters,
     run_node,
     stamp_to_float,
     time_msg,
@@ -68,6 +74,11 @@ class BridgeNode(LifecycleNode):
         )
         self.p_model = declare(self, "model", "double", "robot model", ["double", "single"])
         self.p_file = declare(self, "parameter_file", "", "parameter YAML ('' = model defaults)")
+        try:  # the robot's fields as parameters, defaults from the set named above
+            base = load_params(self.p_file) if self.p_file else default_params(self.p_model)
+        except ParameterError:
+            base = default_params(self.p_model)  # configure names the file's error
+        self.robot_changes = declare_robot_parameters(self, base)
         self.peer_host = declare(self, "peer_host", "127.0.0.1", "the board's IPv4 address")
         self.peer_port = declare(self, "peer_port", 27000, "the board's UDP port", (1, 65535))
         self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
@@ -121,6 +132,7 @@ class BridgeNode(LifecycleNode):
     def on_configure(self, state: State) -> TransitionCallbackReturn:
         try:
             params = load_params(self.p_file) if self.p_file else default_params(self.p_model)
+            params = robot_parameters(params, self.robot_changes)
         except ParameterError as e:
             self.get_logger().error(str(e))
             self._configure_error = str(e)
@@ -175,8 +187,10 @@ class BridgeNode(LifecycleNode):
             type(params_to_msg(params)), "robot_parameters", qos_latched()
         )
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._pubs = [self.pub_js, self.pub_par, self.pub_diag]
+        self.pub_urdf = self.create_publisher(String, "robot_description", qos_latched())
+        self._pubs = [self.pub_js, self.pub_par, self.pub_urdf, self.pub_diag]
         self.pub_par.publish(params_to_msg(params))
+        self.pub_urdf.publish(String(data=urdf_of(params)))
         if self.chain is None:
             self._sub = self.create_subscription(
                 ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()

@@ -1,6 +1,6 @@
 """``optimize``: the trajectory files a controller plays, made before a graph starts.
 
-    optimize --model double --clearance 0.3 [--clearance 0.4 ...] --out out/trajectories
+    optimize --model double --clearance 0.3 [--clearance 0.4 ...] [--out DIR]
     optimize --params robot.yaml --clearance 0.2 --out DIR [--force]
 
 For each clearance the best hop over the model's cycles is solved (CasADi + IPOPT) and written
@@ -17,6 +17,7 @@ from pathlib import Path
 
 from hopper_control.trajectory_file import (
     TrajectoryFileError,
+    default_trajectory_dir,
     load_trajectory,
     save_trajectory,
     trajectory_path,
@@ -51,7 +52,12 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--clearance", type=float, action="append", required=True, help="foot clearance [m]"
     )
-    ap.add_argument("--out", type=Path, default=Path("out/trajectories"), help="directory")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=default_trajectory_dir(),
+        help="directory (default: %(default)s)",
+    )
     ap.add_argument("--force", action="store_true", help="optimize even if a valid file exists")
     a = ap.parse_args(argv)
     try:

@@ -50,6 +50,39 @@ def declare(node, name, default, description, allowed=None, read_only=True):
     return value
 
 
+def declare_robot_parameters(node, base) -> dict:
+    """Every field of the robot's parameter table as a read-only parameter of ``node`` (unit
+    and range in its descriptor), the defaults from ``base`` (a HopperParams): a robot YAML
+    given with ``--params-file`` sets them. Returns the fields whose value differs from
+    ``base`` (see :func:`robot_parameters`)."""
+    from hopper_description.parameters import PARAMETER_TABLE
+
+    changed = {}
+    for spec in PARAMETER_TABLE:
+        d = ParameterDescriptor(
+            description=f"{spec.description} [{spec.unit}]",
+            read_only=True,
+            dynamic_typing=True,  # 48 or 48.0 alike; checked with the whole set
+            additional_constraints=f"range [{spec.min:g}, {spec.max:g}] {spec.unit}",
+        )
+        default = float(getattr(base, spec.name))
+        value = node.declare_parameter(spec.name, default, d).value
+        if value != default:
+            changed[spec.name] = value
+    return changed
+
+
+def robot_parameters(base, changed: dict):
+    """``base`` with the node's robot parameters applied, validated as one set (a value out of
+    its range raises ParameterError naming the field and the range)."""
+    if not changed:
+        return base
+    from hopper_description.parameters import params_from_dict
+
+    source = f"{base.source} + node parameters {sorted(changed)}"
+    return params_from_dict({**base.as_dict(), **changed}, source=source)
+
+
 def publish_status(node, pub, what: str, level, message: str, values: dict):
     """One DiagnosticStatus named '<node>: <what>' on /diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

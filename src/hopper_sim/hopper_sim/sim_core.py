@@ -180,6 +180,12 @@ class SimulatorCore:
                 events = [*events, kick]
         return events
 
+    def hold(self):
+        """One period with the robot held where it is (a user holding it before the
+        controller first answers): time runs on, the state stays."""
+        self.k += 1
+        self.sim.reset(self.sim.x, self.sim.domain, self.t)
+
     def request_perturbation(self, dq, dqd):
         """Kick the state by (dq [m], dqd [m/s]) at the next apex; raises ValueError if not
         finite or beyond PERTURB_MAX."""

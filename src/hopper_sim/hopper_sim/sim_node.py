@@ -9,6 +9,8 @@ Publishes (relative names):
   ground_truth/events  hopper_msgs/HopEvent  true touchdowns, apexes and kicks (exact times and
                     states): an evaluation needs no 1 kHz stream for them. qos_events.
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
+  robot_description std_msgs/String        the URDF of the parameter set; reliable, transient
+                    local (joint names those of joint_states).
   /clock            rosgraph_msgs/Clock     lockstep mode only (remap it per robot: one clock
                     per graph, see the bringup's --namespace).
   /diagnostics      diagnostic_msgs/DiagnosticArray  command counters, mode, sim time.
@@ -21,7 +23,8 @@ Services (under the node's name, e.g. /hopper_sim/reset):
 Time: in lockstep every stamp is simulated time, published on /clock (the other nodes run with
 use_sim_time:=true); in real time (the default by hand, like the hardware bridge) every stamp
 is system time: the start's system time plus the simulated time, and there is no /clock.
-Parameters (read-only after start unless noted): model, parameter_file, mode (lockstep |
+Parameters (read-only after start unless noted): model, parameter_file, every field of the
+robot's parameter table (m_body, k_s, ...: a robot YAML as --params-file), mode (lockstep |
 realtime), control_period [s], initial_clearance [m], sensor_set (full | no_spring |
 positions), noise_scale, quantize, seed, watchdog_timeout [s] (realtime), resend_timeout [s]
 (lockstep: republish the state if no command came), perturb_every (apexes, 0 = never),
@@ -42,19 +45,23 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from hopper_description.model import Domain
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_description.realtime import PeriodicLoop
+from hopper_description.urdf import urdf_of
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
 from hopper_ros.node_util import (
     declare,
+    declare_robot_parameters,
     publish_status,
     qos_best_effort,
     qos_events,
     qos_latched,
     qos_stream,
+    robot_parameters,
     run_node,
     stamp_to_float,
     time_msg,
@@ -108,6 +115,7 @@ class SimulatorNode(Node):
         self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
         try:
             params = load_params(p_file) if p_file else default_params(model)
+            params = robot_parameters(params, declare_robot_parameters(self, params))
         except ParameterError as e:
             self.get_logger().fatal(str(e))
             raise
@@ -133,7 +141,9 @@ class SimulatorNode(Node):
             )
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_service(Perturb, "~/perturb", self.on_perturb)
+        self.pub_urdf = self.create_publisher(String, "robot_description", qos_latched())
         self.pub_par.publish(params_to_msg(params))
+        self.pub_urdf.publish(String(data=urdf_of(params)))
         self._last_cmd_wall = self._last_pub_wall = time.monotonic()
         self.create_timer(1.0, self.publish_diagnostics)
         if lockstep:
@@ -212,6 +222,7 @@ class SimulatorNode(Node):
                     # starting apex (as a user holds it) instead of falling uncontrolled.
                     core.command(0.0, enabled=False)
                     if not self._chain_answered:
+                        core.hold()  # the next sample is a new one, at the same state
                         return
                 else:
                     self._chain_answered = True
@@ -256,6 +267,7 @@ class SimulatorNode(Node):
                 self.core.load(params, h)
             if req.parameter_file:
                 self.pub_par.publish(params_to_msg(params))
+                self.pub_urdf.publish(String(data=urdf_of(params)))
             resp.success, resp.message = True, f"reset to a {h:.3f} m apex"
             if self._started and self.loop is None:
                 self.publish_state()

@@ -147,3 +147,21 @@ def test_memory_stays_flat_over_many_hops():
             flow._chunks.keys(),
             flow._steps.keys(),
         )
+
+
+def test_a_reload_and_a_hold_keep_time_running():
+    """Stamps never go back: a reset (new apex, new parameters) keeps the sample count, and a
+    held robot (before the controller answers) advances time at the same state."""
+    core = SimulatorCore(default_params("double"), SimConfig(clearance=0.3))
+    for _ in range(50):
+        core.command(0.0)
+        core.step()
+    t = core.t
+    core.load(default_params("single"), 0.2)
+    assert core.t == t and core.sim.t == pytest.approx(t)
+    x = core.sim.x.copy()
+    core.hold()
+    core.hold()
+    assert core.t == pytest.approx(t + 2 * core.cfg.period)
+    assert np.array_equal(core.sim.x, x) and core.sim.t == pytest.approx(core.t)
+    assert core.truth().foot_height == pytest.approx(0.2)
