@@ -64,7 +64,8 @@ if [ ! -f "$venv/.cmake-fixed" ]; then
   py_inc="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   np_inc="$("$venv/bin/python" -c 'import numpy; print(numpy.get_include())')"
   log "rewriting wheel CMake paths -> $py_inc, $np_inc"
-  grep -rlZ --include='*.cmake' '/opt/python/cp312-cp312' "$venv/share" 2>/dev/null |
+  # (grep finds nothing when a reinstall left the files already rewritten: not an error)
+  { grep -rlZ --include='*.cmake' '/opt/python/cp312-cp312' "$venv/share" 2>/dev/null || true; } |
     xargs -0 -r sed -i \
       -e "s#/opt/python/cp312-cp312/lib/python3.12/site-packages/numpy/_core/include#${np_inc}#g" \
       -e "s#/opt/python/cp312-cp312/include/python3.12#${py_inc}#g"

@@ -34,6 +34,7 @@ CORE = [
     "hopper_control.trajectory_file",
     "hopper_control.loop",
     "hopper_bringup.evaluation",
+    "hopper_bringup.live_scene",
 ]
 # Offline tools: ROS-free too, and the only place CasADi may be imported.
 OFFLINE = [

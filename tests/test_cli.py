@@ -20,6 +20,7 @@ NODES = {
     "bridge_node",
     "composed",
     "record",
+    "live_view",
 }
 
 

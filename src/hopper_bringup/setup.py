@@ -25,6 +25,7 @@ setup(
             "analyze_bag = hopper_bringup.analyze_bag:main",
             "drop_test = hopper_bringup.drop_test:main",
             "identify = hopper_bringup.identify:main",
+            "live_view = hopper_bringup.live_view:main",
         ],
     },
 )

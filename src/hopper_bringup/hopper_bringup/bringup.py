@@ -136,6 +136,15 @@ def parse_args(argv=None):
         "default 50 in real time; refused without the permission, said on diagnostics)",
     )
     ap.add_argument(
+        "--live-view",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="serve a Foxglove live view on ws://127.0.0.1:PORT (default 8765; layout: "
+        "docs/foxglove_layout.json)",
+    )
+    ap.add_argument(
         "--namespace",
         default="",
         help="the graph's namespace (its nodes, topics, services and /clock): several robots "
@@ -223,6 +232,7 @@ def options(a) -> GraphOptions:
         rt_priority=a.rt_priority,
         composed=a.composed,
         namespace=a.namespace,
+        live_view_port=a.live_view,
     )
 
 

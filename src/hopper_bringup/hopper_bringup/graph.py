@@ -3,7 +3,8 @@ which parameters. One description serves the separate-process mode (each node it
 ``ros2 run`` style) and the composed mode (the nodes in one process, one executor).
 
 Roles: ``board`` (the hardware emulator, when no robot is named), ``recorder``, ``robot`` (the
-robot interface: simulator node or hardware bridge), ``estimator``, ``controller``, ``monitor``.
+robot interface: simulator node or hardware bridge), ``estimator``, ``controller``, ``monitor``,
+``live_view`` (optional: the Foxglove WebSocket server).
 """
 
 from __future__ import annotations
@@ -114,6 +115,7 @@ class GraphOptions:
     monitor: bool = True
     composed: bool = False
     namespace: str = ""  # the graph's namespace ("" : the root), its clock with it
+    live_view_port: int | None = None  # a Foxglove WebSocket live view on this port
 
 
 def build_graph(o: GraphOptions) -> list[NodeSpec]:
@@ -189,6 +191,9 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
     if o.monitor:
         mon = {"target_clearance": o.clearance, **common}
         specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
+    if o.live_view_port is not None:
+        view = {"port": o.live_view_port}
+        specs.append(NodeSpec("live_view", "hopper_bringup", "live_view", view))
     if o.loop == "chained":
         specs = compose(specs, o.backend, CHAINED, ["--chain"])
     elif o.composed:
