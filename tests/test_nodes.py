@@ -184,6 +184,7 @@ def call(node, srv_type, name, req, timeout=15.0):
 
 
 PERTURB = "hopper_sim/perturb"
+LOAD = "hopper_controller/load_trajectory"
 
 
 def test_simulator_reset_and_perturb_services(ros_env, ros, tmp_path):
@@ -275,7 +276,7 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
         deadline = time.monotonic() + 60
         r = None
         while time.monotonic() < deadline:  # until the controller has its parameters
-            r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(bad)))
+            r = call(ros, LoadTrajectory, LOAD, LoadTrajectory.Request(path=str(bad)))
             if "robot_parameters" not in r.message:
                 break
             time.sleep(0.5)
@@ -294,7 +295,7 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
             d[k] = np.zeros(0)
         empty = tmp_path / "empty.npz"
         np.savez(empty, **d)
-        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(empty)))
+        r = call(ros, LoadTrajectory, LOAD, LoadTrajectory.Request(path=str(empty)))
         assert not r.success and "at least 2 samples" in r.message, r.message
         # The controller never optimizes: the file comes from the explicit command.
         assert not (tmp_path / "double_0.30.npz").exists()
@@ -307,7 +308,7 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
         )
         assert made.returncode == 0, made.stderr
         good = tmp_path / "double_0.30.npz"
-        r = call(ros, LoadTrajectory, "load_trajectory", LoadTrajectory.Request(path=str(good)))
+        r = call(ros, LoadTrajectory, LOAD, LoadTrajectory.Request(path=str(good)))
         assert r.success and r.model == "double" and r.clearance == 0.3 and r.cost > 0, r.message
     finally:
         stop(ctl)

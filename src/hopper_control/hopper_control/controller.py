@@ -61,6 +61,10 @@ class ControllerConfig:
     # lost per millisecond of uncompensated delay.
     actuation_delay: float = 0.0  # [s]
     state_timeout: float = 0.05  # [s] no state for this long (wall time): safe stop
+    # In stance this long after the profile ended, the robot stands (the motor was off, or a
+    # user set it down): the profile restarts there, as at a touchdown. From rest the
+    # double-spring robot climbs back to its cycle (0.3 m: within 1 cm in about 20 hops).
+    standing_restart: float = 0.5  # [s]
     zero_current: bool = False  # hold zero force (drop tests)
 
 
@@ -81,6 +85,7 @@ class PlaybackController:
         self.limits = limits
         self._pending: TrajectoryFile | None = None
         self._last_state: float | None = None  # wall time of the newest state [s]
+        self._restart = 0.0  # [s] time since touchdown at which the profile restarted
         self.stopped = False  # a safe stop is in force (until the next state)
         self._set_actuated_end()
 
@@ -122,11 +127,13 @@ class PlaybackController:
         yd: float,
         now: float | None = None,
         time_to_touchdown: float = math.nan,
+        stance: bool = False,
     ) -> Command:
         """Command for the period it will act in; ``tau`` is the time since the detected
         touchdown [s] (NaN before the first), ``y``/``yd`` the estimated parallel-spring state
         [m, m/s], ``now`` the wall time [s] of the state (for the safe-stop timeout),
-        ``time_to_touchdown`` the estimator's prediction in flight [s].
+        ``time_to_touchdown`` the estimator's prediction in flight [s], ``stance`` whether the
+        estimated domain is a stance domain (a robot standing past the profile restarts it).
 
         The command acts over [actuation_delay, actuation_delay + period] from the sample; its
         value is the profile at the middle of that interval (the held value is then the
@@ -147,6 +154,7 @@ class PlaybackController:
         if not (math.isfinite(y) and math.isfinite(yd)):
             return Command(0.0, 0.0, 0.0, Source.SAFE)
         c = self.cfg
+        tau = self._since_restart(tau, stance)
         ahead = c.actuation_delay + 0.5 * c.period  # the acting interval's middle
         start = c.actuation_delay - time_to_touchdown  # since the predicted touchdown
         if start + c.period > 0.0:  # (False for NaN)
@@ -162,6 +170,16 @@ class PlaybackController:
             ff = w * old.feedforward + (1.0 - w) * new.feedforward
             return Command(self._sat(ff), ff, 0.0, Source.PLAYBACK)
         return self._at(tau + ahead, y, yd, ahead)
+
+    def _since_restart(self, tau: float, stance: bool) -> float:
+        """``tau`` counted from the latest restart of a standing robot (a new touchdown, a
+        smaller ``tau``, ends the restart)."""
+        if not math.isfinite(tau) or tau < self._restart:
+            self._restart = 0.0
+            return tau
+        if stance and tau - self._restart > self.traj.duration + self.cfg.standing_restart:
+            self._restart = tau
+        return tau - self._restart
 
     def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
         """The profile's command at ``tau`` [s] since touchdown (hold outside the profile);

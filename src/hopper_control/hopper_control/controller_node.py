@@ -12,7 +12,7 @@ Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; 
   file exists), kp [N/m], kd [N s/m] (PD on y, settable), lock_pulse_force [N],
   lock_pulse_duration [s], hop_state_timeout [s] (no hop_state for longer: motor disabled),
   control_period [s], mode (playback | zero: zero current, for drop tests).
-Services:   load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
+Services:   ~/load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from hopper_description.actuator import ActuatorLimits
+from hopper_description.model import Domain
 from hopper_description.parameters import HopperParams
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import LoadTrajectory
@@ -44,6 +45,8 @@ from hopper_ros.ros_conversions import params_from_msg
 from .controller import SAFE_STOP, ControllerConfig, PlaybackController
 from .ros_conversions import command_msg
 from .trajectory_file import default_trajectory_dir, load_trajectory, trajectory_path
+
+STANCE_DOMAINS = {int(d) for d in Domain if d.stance}
 
 
 class ControllerNode(Node):
@@ -101,7 +104,7 @@ class ControllerNode(Node):
         self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.create_service(LoadTrajectory, "load_trajectory", self.on_load_trajectory)
+        self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
         self.create_timer(0.01, self.check_timeout)
         self.create_timer(1.0, self.publish_diagnostics)
 
@@ -164,7 +167,12 @@ class ControllerNode(Node):
         if self.ctl is None:
             return
         c = self.ctl.command(
-            msg.time_since_touchdown, msg.q[1], msg.qd[1], time.monotonic(), msg.time_to_touchdown
+            msg.time_since_touchdown,
+            msg.q[1],
+            msg.qd[1],
+            time.monotonic(),
+            msg.time_to_touchdown,
+            stance=msg.domain in STANCE_DOMAINS,
         )
         self.publish_command(c, msg.header.stamp)
 

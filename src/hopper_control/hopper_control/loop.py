@@ -29,6 +29,11 @@ class ControlChain:
                 if kind == "apex":  # a pending target takes effect at the apex
                     self.controller.on_apex()
         cmd = self.controller.command(
-            out.time_since_touchdown, out.x[1], out.x[4], now, out.time_to_touchdown
+            out.time_since_touchdown,
+            out.x[1],
+            out.x[4],
+            now,
+            out.time_to_touchdown,
+            stance=out.domain.stance,
         )
         return out, cmd, repeated

@@ -154,3 +154,27 @@ def test_predicted_touchdown_splits_the_period_it_falls_in():
     # Predicted after it: the hold still.
     assert c.command(tau_old, 0.0, 0.0, time_to_touchdown=3.5e-3).force == -50.0
     assert c.command(tau_old, 0.0, 0.0, time_to_touchdown=math.nan).force == -50.0
+
+
+def test_a_robot_standing_past_the_profile_restarts_it():
+    """Stance long after the profile (the motor was off, the robot stands): the profile plays
+    again from there, as at a touchdown; in flight the same tau only holds; a real touchdown
+    (a small tau) counts from itself again."""
+    c = ctl(period=1e-3, standing_restart=0.5)
+    tr = c.traj
+    assert c.command(384.0, 0.0, 0.0, stance=False).source == Source.HOLD  # held in the air
+    first = c.command(384.0, 0.0, 0.0, stance=True)  # standing: the profile restarts
+    assert first.source == Source.PLAYBACK
+    assert first.force == pytest.approx(np.interp(0.5e-3, tr.tau, tr.u))
+    mid = c.command(384.0 + 0.03, 0.0, 0.0, stance=True)
+    assert mid.force == pytest.approx(np.interp(0.0305, tr.tau, tr.u))
+    # Still standing after it and the wait: once more.
+    again = c.command(384.0 + tr.duration + 0.6, 0.0, 0.0, stance=True)
+    assert again.force == pytest.approx(first.force)
+    # A touchdown: counted from itself.
+    assert c.command(0.01, 0.0, 0.0, stance=True).force == pytest.approx(
+        np.interp(0.0105, tr.tau, tr.u)
+    )
+    # Within the profile's end plus the wait nothing restarts.
+    late = c.command(tr.duration + 0.2, 0.0, 0.0, stance=True)
+    assert late.source == Source.HOLD

@@ -159,3 +159,21 @@ def test_reproduce_writes_report_and_results(tmp_path, capsys):
         assert (tmp_path / f"{f}.png").stat().st_size > 5000
     assert len(list((tmp_path / "trajectories").glob("*.npz"))) == 10
     assert "[4/4]" in capsys.readouterr().out
+
+
+def test_a_standing_double_spring_robot_climbs_back_to_its_cycle(files, models):
+    """The motor was off and the robot came to rest standing (its last touchdown long ago):
+    the controller restarts the profile there and the open-loop-stable robot climbs back to
+    0.3 m by itself."""
+    from hopper_sim.hybrid import HybridSimulator
+
+    m = models["double"]
+    sim = HybridSimulator(m, files["double"].apex_state)
+    for _ in range(15000):  # zero current: it bounces down to rest
+        sim.advance(0.0, 1e-3, record=False)
+    assert sim.domain.stance and abs(sim.x[3:]).max() < 1e-3
+    loop = closed_loop.NodeLoop(m, files["double"], x0=sim.x)
+    loop.chain.estimator.est.t_touchdown = -384.0  # as the estimator reports it then
+    apexes = [m.foot_height(loop.next_apex().x[:3]) for _ in range(25)]
+    assert apexes[0] < 0.05 and all(np.diff(apexes) > 0), apexes  # climbing
+    assert abs(apexes[-1] - 0.3) < 0.005, apexes
