@@ -20,7 +20,7 @@ def free_port() -> int:
 
 def test_a_foxglove_client_sees_the_robot_hop(ros_env, tmp_path):
     port = free_port()
-    cmd = [str(BRINGUP), "--hops", "12", "--composed", "--no-evaluate", "--live-view", str(port)]
+    cmd = [str(BRINGUP), "--hops", "40", "--composed", "--no-evaluate", "--live-view", str(port)]
     cmd += ["--trajectory-dir", str(tmp_path / "traj"), "--timeout", "200"]
     p = subprocess.Popen(cmd, env=ros_env, stdout=subprocess.PIPE, text=True)
     try:

@@ -347,7 +347,7 @@ def test_robot_yaml_and_node_files_load_through_params_file(ros_env, ros, tmp_pa
     package with a config/ folder installs files in it."""
     from rcl_interfaces.srv import GetParameters
 
-    share = {p.parent.parent.name: p for p in (ROOT / "install").glob("*/share/*/config")}
+    share = {p.parent.name: p for p in (ROOT / "install").glob("*/share/*/config")}
     assert share and all(any(d.glob("*.yaml")) for d in share.values()), share
     robot = tmp_path / "robot.yaml"
     text = (share["hopper_description"] / "double_spring.yaml").read_text()

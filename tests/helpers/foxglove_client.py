@@ -32,8 +32,8 @@ async def _collect(url: str, topics: list[str], seconds: float, connect_timeout:
         while time.monotonic() < end:
             try:
                 m = await asyncio.wait_for(ws.recv(), timeout=max(0.01, end - time.monotonic()))
-            except TimeoutError:
-                break
+            except (TimeoutError, websockets.exceptions.ConnectionClosed):
+                break  # the time is up, or the server ended (the run is over)
             if isinstance(m, str):
                 d = json.loads(m)
                 if d["op"] == "serverInfo":
