@@ -22,6 +22,7 @@ setup(
             "optimize = hopper_planning.optimize:main",
             "reproduce = hopper_planning.reproduce:main",
             "playback = hopper_planning.playback:main",
+            "study = hopper_planning.study:main",
         ],
     },
 )

@@ -1,0 +1,81 @@
+"""``study``: many optimizations and simulations at once, on Dask.
+
+    study design --out out/design                       # the default grid, 2 local workers
+    study design --config my_grid.yaml --out DIR --workers 4
+    study design --out DIR --scheduler tcp://10.0.0.5:8786   # a running Dask cluster
+
+The study expands its grid into tasks, runs them on a ``dask.distributed`` cluster (a
+``LocalCluster`` of worker processes unless ``--scheduler`` names one), shows progress (a bar on
+a terminal, a line per task otherwise), keeps each finished task in ``DIR/tasks/`` by the hash
+of its content (run it again: only what is missing runs), and writes ``DIR/results.csv``, the
+figures and ``DIR/report.md``. A failing task records its error; the study goes on.
+
+``--config``: YAML ``{grid: {ratio: [...], clearance: [...]}}`` (k_p/k_s, foot clearance [m]).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from . import design_study
+from .study_runner import expand_grid, run_tasks, write_table
+
+STUDIES = {"design": design_study}
+
+
+def load_config(path: Path | None, study) -> dict:
+    cfg = {"grid": dict(study.DEFAULT_GRID)}
+    if path is None:
+        return cfg
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as e:
+        raise SystemExit(f"study: cannot read --config {path}: {e}") from None
+    if not isinstance(data, dict) or set(data) - {"grid"}:
+        raise SystemExit(f"study: --config {path}: expected a mapping with 'grid'")
+    grid = data.get("grid", {})
+    unknown = set(grid) - set(study.DEFAULT_GRID)
+    if unknown:
+        raise SystemExit(f"study: grid names {sorted(unknown)} unknown; known {list(cfg['grid'])}")
+    cfg["grid"].update(grid)
+    return cfg
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="study", description=__doc__.split("\n\n")[0])
+    ap.add_argument("kind", choices=sorted(STUDIES))
+    ap.add_argument("--config", type=Path, help="YAML: the grid (default: the study's own)")
+    ap.add_argument("--out", type=Path, required=True, help="output directory (resumable)")
+    ap.add_argument("--scheduler", help="address of a running Dask scheduler")
+    ap.add_argument("--workers", type=int, default=2, help="local worker processes")
+    a = ap.parse_args(argv)
+    study = STUDIES[a.kind]
+    cfg = load_config(a.config, study)
+    try:
+        tasks = expand_grid(cfg["grid"])
+    except ValueError as e:
+        raise SystemExit(f"study: {e}") from None
+    a.out.mkdir(parents=True, exist_ok=True)
+
+    def log(msg):
+        print(msg, flush=True)
+
+    rows = run_tasks(
+        a.kind, study.VERSION, tasks, study.run_point, a.out, a.scheduler, a.workers, log
+    )
+    write_table(rows, a.out / "results.csv")
+    figs = study.figures(rows, a.out)
+    (a.out / "report.md").write_text(study.report(rows, a.out, figs))
+    (a.out / "answer.json").write_text(json.dumps(study.answer(rows), indent=1))
+    failed = sum(1 for r in rows if not r["ok"])
+    log(f"study {a.kind}: {len(rows)} tasks, {failed} failed -> {a.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

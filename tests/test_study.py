@@ -1,0 +1,52 @@
+"""The study runner on a real Dask LocalCluster of 2 worker processes: a small design sweep
+with two points that fail on purpose (an unreachable clearance), killed mid-way and resumed:
+the second run computes only what the first did not finish."""
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STUDY = ROOT / "install/hopper_planning/lib/hopper_planning/study"
+
+
+def test_design_study_fails_softly_and_resumes_after_a_kill(ros_env, tmp_path):
+    cfg = tmp_path / "grid.yaml"
+    cfg.write_text("grid:\n  ratio: [1.1, 1.25]\n  clearance: [0.3, 5.0]\n")
+    out = tmp_path / "design"
+    cmd = [str(STUDY), "design", "--config", str(cfg), "--out", str(out), "--workers", "2"]
+    first = subprocess.Popen(
+        cmd, env=ros_env, stdout=subprocess.PIPE, text=True, start_new_session=True
+    )
+    lines = []
+    for line in first.stdout:  # kill the study (and its workers) after its first result
+        lines.append(line)
+        if line.startswith("study: 1/4"):
+            os.killpg(first.pid, signal.SIGKILL)
+            break
+    first.wait(timeout=60)
+    assert any(line.startswith("study: 1/4") for line in lines), lines
+    done_before = len(list((out / "tasks").glob("*.json")))
+    assert 1 <= done_before < 4 and not (out / "results.csv").exists()
+
+    second = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
+    assert f"4 tasks, {done_before} cached, {4 - done_before} to run" in second.stdout
+    rows = (out / "results.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    table = [dict(zip(header, r.split(",", len(header) - 1), strict=False)) for r in rows[1:]]
+    assert len(table) == 4
+    ok = {(r["ratio"], r["clearance"]): r["ok"] for r in table}
+    assert ok == {
+        ("1.1", "0.3"): "True",
+        ("1.1", "5.0"): "False",
+        ("1.25", "0.3"): "True",
+        ("1.25", "5.0"): "False",
+    }
+    report = (out / "report.md").read_text()
+    assert "2 failed" in report and "no cycle converged" in report
+    assert (out / "design_heatmaps.png").stat().st_size > 10_000
+    # Everything is cached now: a third run computes nothing.
+    third = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=300)
+    assert "4 cached, 0 to run" in third.stdout, third.stdout
