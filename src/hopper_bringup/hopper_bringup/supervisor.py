@@ -24,6 +24,7 @@ from hopper_ros.node_util import FORCED_EXIT
 from .graph import NodeSpec
 
 CLEAN_EXITS = (0, -signal.SIGINT, FORCED_EXIT)
+ESSENTIAL = ("robot", "recorder", "board")  # their end decides the robot's state and the bag
 
 
 class StartError(RuntimeError):
@@ -131,11 +132,22 @@ class Supervisor:
             return "killed"
 
     def failed(self) -> dict:
-        """Exit codes that are not a clean end (0, SIGINT, or a forced exit after the run)."""
-        return {r: c for r, c in self.codes.items() if c not in CLEAN_EXITS}
+        """Exit codes that are not a clean end (0, SIGINT, or a forced exit after the run). A
+        node other than the robot interface and the recorder that had to be killed after the
+        run (its stacks printed first) counts as forced: its work was done, the bag and the
+        robot's safe state do not depend on it."""
+        return {
+            r: c
+            for r, c in self.codes.items()
+            if c not in CLEAN_EXITS and not (c == "killed" and r not in ESSENTIAL)
+        }
 
     def forced(self) -> list[str]:
-        forced = sorted(r for r, c in self.codes.items() if c == FORCED_EXIT)
+        forced = sorted(
+            r
+            for r, c in self.codes.items()
+            if c == FORCED_EXIT or (c == "killed" and r not in ESSENTIAL)
+        )
         if forced:
             print(f"warning: forced exit at shutdown: {forced}", file=sys.stderr)
         return forced

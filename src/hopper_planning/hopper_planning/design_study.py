@@ -115,7 +115,9 @@ def figures(rows: list[dict], out: Path) -> list[str]:
         for r in rows:
             if r.get("ok"):
                 grid[heights.index(r["clearance"]), ratios.index(r["ratio"])] = r[f]
-        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+        # Cost and peak force span an order of magnitude (the single-spring column): log.
+        norm = "log" if f in ("cost_N2s", "F_max_N") and np.nanmin(grid) > 0 else None
+        im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", norm=norm)
         ax.set_xticks(range(len(ratios)), [f"{v:g}" for v in ratios], rotation=90)
         ax.set_yticks(range(len(heights)), [f"{v:g}" for v in heights])
         ax.set_xlabel("k_p / k_s")

@@ -275,6 +275,10 @@ def run_nodes(factories, args=None, usage: str | None = None) -> None:
     try:
         spin_until_shutdown(ex)
     finally:
+        # A backstop that needs no Python thread to run: should the teardown below stall in
+        # the middleware with the interpreter locked, faulthandler's own thread prints every
+        # thread's stack and ends the process (exit code 1).
+        faulthandler.dump_traceback_later(SHUTDOWN_GRACE + 2.0, exit=True)
         for n in reversed(nodes):  # the last made first: a robot's loop stops before the rest
             leave_safe(n)
         for n in nodes:
