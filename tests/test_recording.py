@@ -58,6 +58,7 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
 
     # Independent reader: mcap + mcap-ros2-support decode every message, custom types too.
     stamps, gt_stamps, apex_hops, per_topic, first = [], set(), [], {}, {}
+    last_command = None
     with open(bag / "run.mcap", "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
@@ -65,6 +66,8 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
             stamp = getattr(getattr(msg, "header", None), "stamp", getattr(msg, "clock", None))
             if stamp is not None and channel.topic not in first:
                 first[channel.topic] = stamp.sec + 1e-9 * stamp.nanosec
+            if channel.topic == "/actuator/command":
+                last_command = msg
             if channel.topic == "/joint_states":
                 stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
             elif channel.topic == "/ground_truth":
@@ -82,6 +85,14 @@ def test_lockstep_run_is_recorded_completely(ros_env, tmp_path):
     for topic in ("/joint_states", "/ground_truth", "/hop_state", "/actuator/command", "/clock"):
         assert first[topic] == 0.0, (topic, first[topic])
     assert per_topic["/robot_description"] == 1
+    # The last command is the controller's safe stop, in sequence, at the last sample.
+    from hopper_msgs.msg import ActuatorCommand
+
+    assert last_command.mode == ActuatorCommand.MODE_DISABLED
+    assert last_command.source == ActuatorCommand.SOURCE_SAFE
+    assert last_command.sequence == per_topic["/actuator/command"] - 1
+    stop_stamp = last_command.header.stamp.sec + 1e-9 * last_command.header.stamp.nanosec
+    assert abs(stop_stamp - unique[-1] * 1e-3) < 2e-3
     assert unique[-1] * 1e-3 >= SIM_SECONDS
     assert {round(v * 1e-3, 6) for v in unique} <= gt_stamps | {round(unique[-1] * 1e-3, 6)}
     # The apexes in the bag are the bringup's (hop 0, the starting apex, may or may not be seen

@@ -150,20 +150,20 @@ class Recorder:
             )
 
     def _writer_for(self, conn, name, per_sample: bool):
-        """The callback of one topic. On a per-sample topic (a stream, /clock) a message with
-        the stamp of the one before is the same sample sent again (a lockstep resend, or its
-        answer repeated): the bag keeps one message per sample, the repeats are counted."""
+        """The callback of one topic. On a per-sample topic (a stream, /clock) a message equal
+        to the one before, byte for byte, is the same sample sent again (a lockstep resend):
+        the bag keeps it once and counts the repeat. A new message for the same sample (a
+        second answer, a safe stop stamped at that sample) is kept."""
         write = self.writer.write
         counts, repeats = self.counts, self.repeats
         last = [b""]
 
         def on_raw(data: bytes):
             if per_sample:
-                stamp = data[4:12]  # CDR: 4-byte encapsulation, then the stamp (sec, nanosec)
-                if stamp == last[0]:
+                if data == last[0]:
                     repeats[name] = repeats.get(name, 0) + 1
                     return
-                last[0] = stamp
+                last[0] = data
             write(conn, time.time_ns(), data)
             counts[name] += 1
 

@@ -281,6 +281,7 @@ def run_nodes(factories, args=None, usage: str | None = None) -> None:
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE + 2.0, exit=True)
         for n in reversed(nodes):  # the last made first: a robot's loop stops before the rest
             leave_safe(n)
+        time.sleep(0.1)  # the safe commands reach their subscribers before the nodes go
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
