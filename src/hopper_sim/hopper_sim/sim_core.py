@@ -94,10 +94,13 @@ class SimulatorCore:
         self._X = np.zeros(9)
         self._X[8] = 1.0
         self.limits = ActuatorLimits(params)
-        # A reload keeps the time running: clocks and stamps never go back.
+        # A reload keeps the time and the hop count running: stamps never go back, hop
+        # indices never repeat.
         self.k = getattr(self, "k", 0)  # samples since the start
+        hops = self.sim.hops if hasattr(self, "sim") else 0
         x0 = apex_state(self.model, clearance)
         self.sim = HybridSimulator(self.model, x0, t0=self.t)
+        self.sim.hops = hops
         self.sim.max_events = 100  # memory stays flat over any number of hops
         self.force = 0.0  # [N] applied
         self.apexes = 0
@@ -184,7 +187,15 @@ class SimulatorCore:
         """One period with the robot held where it is (a user holding it before the
         controller first answers): time runs on, the state stays."""
         self.k += 1
-        self.sim.reset(self.sim.x, self.sim.domain, self.t)
+        self._restart(self.sim.x, self.sim.domain, self.t)
+
+    def _restart(self, x, domain, t: float):
+        """The simulator from state ``x`` at time ``t`` [s], with the hop count, the apex count
+        and the last touchdown kept (a kick or a held period is not a new run)."""
+        sim = self.sim
+        hops, n_apex, td = sim.hops, sim.n_apex, sim.t_touchdown
+        sim.reset(x, domain, t)
+        sim.hops, sim.n_apex, sim.t_touchdown = hops, n_apex, td
 
     def request_perturbation(self, dq, dqd):
         """Kick the state by (dq [m], dqd [m/s]) at the next apex; raises ValueError if not
@@ -216,7 +227,7 @@ class SimulatorCore:
         x[3:] += kick[1]
         x[S.Y] = min(max(x[S.Y], 0.0), self.params.y_stroke)  # stays within its travel
         x[S.Z_B] += max(0.0, -self.model.foot_height(x[:3]))  # and the foot above the ground
-        self.sim.reset(x, None, self.sim.t)
+        self._restart(x, None, self.sim.t)
         d = self.sim.domain
         return Event(self.sim.t, "perturbation", d, d, before, x.copy(), 0.0, self.sim.hops)
 

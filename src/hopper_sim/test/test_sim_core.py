@@ -165,3 +165,24 @@ def test_a_reload_and_a_hold_keep_time_running():
     assert core.t == pytest.approx(t + 2 * core.cfg.period)
     assert np.array_equal(core.sim.x, x) and core.sim.t == pytest.approx(core.t)
     assert core.truth().foot_height == pytest.approx(0.2)
+
+
+def test_hop_indices_keep_counting_across_kicks_and_reloads():
+    """A kick at an apex or a reset is not a new run: the true hop index and the time since
+    the last touchdown go on (they restarted at 0 after every kick)."""
+    c = SimulatorCore(default_params("double"), SimConfig(clearance=0.3, perturb_every=2))
+    hops, tau_after_kick = [], []
+    for _ in range(3000):
+        c.command(0.0)
+        for e in c.step():
+            if e.kind in ("touchdown", "perturbation"):
+                hops.append((e.kind, e.hop))
+            if e.kind == "perturbation":
+                tau_after_kick.append(c.truth().time_since_touchdown)
+    touchdowns = [h for k, h in hops if k == "touchdown"]
+    assert touchdowns == list(range(1, len(touchdowns) + 1)) and len(touchdowns) >= 5
+    assert all(h > 0 for k, h in hops if k == "perturbation")
+    assert tau_after_kick and all(t > 0.1 for t in tau_after_kick)
+    n = c.sim.hops
+    c.load(default_params("double"), 0.3)
+    assert c.sim.hops == n
