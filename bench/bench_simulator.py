@@ -1,9 +1,15 @@
-"""Benchmark of the exact hybrid integrator against scipy's solve_ivp with event functions.
+"""Benchmark of the exact hybrid integrator against scipy's solve_ivp with event functions,
+and against MuJoCo, the peer a user would pick for speed.
 
 One 0.3 m hop of the default double-spring robot with 1 kHz zero-order-hold input (a 200 N,
-50 ms half-sine after touchdown, sampled per period), from apex to the next apex. Both solvers
+50 ms half-sine after touchdown, sampled per period), from apex to the next apex. All solvers
 are measured in the same run; the reference runs DOP853 at rtol 1e-10, atol 1e-12 with one
-solve_ivp call per control period and domain. Prints a table, then one JSON line.
+solve_ivp call per control period and domain. MuJoCo gets the equivalent model: the three
+bodies on slide joints of the same coordinates (z_b, y down, delta), the springs and dampers
+as joint stiffness and damping, the hardstops as joint limits, the foot on the ground as a
+spring-damper contact (MuJoCo's soft constraints, time constant twice the step, the stiffest it
+advises), stepped at 1e-4 and 1e-5 s; its error is its final position against the exact one.
+Prints a table, then one JSON line.
 
     python bench/bench_simulator.py [--repeats 7]
 """
@@ -28,6 +34,54 @@ def hop_forces(duration):
     t = np.arange(0.0, duration, PERIOD)
     tau = t - T_TOUCHDOWN
     return np.where((tau >= 0) & (tau < 0.05), 200.0 * np.sin(np.pi * tau / 0.05), 0.0)
+
+
+def mujoco_model(p, dt: float):
+    """The hop in MJCF: the same generalized coordinates, masses, springs, dampers and limits."""
+    import mujoco
+
+    soft = 2 * dt  # [s] contact and limit time constant (solref), critically damped
+    sole = 0.01  # [m] height of the foot's box; its bottom face is the sole
+    xml = f"""<mujoco model="hopper">
+  <option timestep="{dt}" gravity="0 0 -{p.g}" integrator="implicitfast"/>
+  <worldbody>
+    <geom name="ground" type="plane" size="1 1 0.1" solref="{soft} 1"/>
+    <body name="body">
+      <joint name="z_b" type="slide" axis="0 0 1" damping="{p.c_b}"/>
+      <inertial pos="0 0 0" mass="{p.m_body}" diaginertia="1e-4 1e-4 1e-4"/>
+      <body name="mover" pos="0 0 {-p.l_mover}">
+        <joint name="y" type="slide" axis="0 0 -1" stiffness="{p.k_p}" damping="{p.c_p}"
+               limited="true" range="0 {p.y_stroke}" solreflimit="{soft} 1"/>
+        <inertial pos="0 0 0" mass="{p.m_mover}" diaginertia="1e-4 1e-4 1e-4"/>
+      </body>
+      <body name="foot" pos="0 0 {-p.l_leg}">
+        <joint name="delta" type="slide" axis="0 0 1" stiffness="{p.k_s}" damping="{p.c_s}"
+               limited="true" range="{p.delta_min} {p.delta_max}" solreflimit="{soft} 1"/>
+        <inertial pos="0 0 0" mass="{p.m_foot}" diaginertia="1e-5 1e-5 1e-5"/>
+        <geom type="box" size="0.02 0.02 {sole / 2}" pos="0 0 {sole / 2}" solref="{soft} 1"
+              mass="0"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="y" gear="1"/></actuator>
+</mujoco>"""
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def mujoco_hop(mm, x0, forces, t_hop):
+    """Step the MJCF model through the hop with the same zero-order-hold force."""
+    import mujoco
+
+    d = mujoco.MjData(mm)
+    d.qpos[:], d.qvel[:] = x0[:3], x0[3:]
+    dt = mm.opt.timestep
+    per = round(PERIOD / dt)
+    for i in range(round(t_hop / dt)):
+        if i % per == 0:
+            k = i // per
+            d.ctrl[0] = forces[k] if k < len(forces) else 0.0
+        mujoco.mj_step(mm, d)
+    return d.qpos.copy()
 
 
 def main():
@@ -75,6 +129,29 @@ def main():
     print(f"{'exact (hopper_sim.hybrid)':<28}{te * 1e3:>12.2f}{t_hop / te:>14.0f}")
     print(f"{'solve_ivp DOP853 + events':<28}{tref * 1e3:>12.2f}{t_hop / tref:>14.1f}")
     print(f"speed-up {tref / te:.1f}x; final positions differ by {err:.2e} m")
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        print("mujoco not installed: its rows are left out")
+    else:
+        q_exact = tr.x[-1, :3]
+        for dt in (1e-4, 1e-5):
+            mm = mujoco_model(model.params, dt)
+            times = []
+            for _ in range(a.repeats):
+                t0 = time.perf_counter()
+                q = mujoco_hop(mm, x0, forces, t_hop)
+                times.append(time.perf_counter() - t0)
+            tm = statistics.median(times)
+            e_mj = float(np.abs(q - q_exact).max())
+            tag = f"mujoco_dt_{dt:.0e}"
+            figures[f"{tag}_wall_ms_median"] = round(tm * 1e3, 3)
+            figures[f"{tag}_realtime_factor"] = round(t_hop / tm, 1)
+            figures[f"{tag}_position_error_m"] = e_mj
+            # The goal: faster than MuJoCo while at least 100x more accurate.
+            figures[f"exact_faster_at_100x_accuracy_vs_{tag}"] = te < tm and 100 * err <= e_mj
+            label = f"MuJoCo, dt {dt:g} s"
+            print(f"{label:<28}{tm * 1e3:>12.2f}{t_hop / tm:>14.1f}   error {e_mj:.2e} m")
     print(json.dumps(figures))
 
 
