@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from hopper_description.model import Domain, HopperModel
+from hopper_description.urdf import COLOURS, SIZES
 
 # Body colour per domain (r, g, b): flight blue, stance green, mover at its lower end red.
 DOMAIN_COLOURS = {
@@ -24,10 +25,9 @@ DOMAIN_COLOURS = {
     Domain.STANCE_BOTTOM: (0.75, 0.15, 0.15),
 }
 UNKNOWN_COLOUR = (0.6, 0.6, 0.6)
-MOVER_COLOUR = (0.85, 0.45, 0.10)
-FOOT_COLOUR = (0.20, 0.20, 0.20)
+MOVER_COLOUR, FOOT_COLOUR = COLOURS["mover"][:3], COLOURS["foot"][:3]  # as in the URDF
 SPRING_COLOUR = (0.95, 0.80, 0.20)
-BODY_SIZE, MOVER_SIZE, FOOT_SIZE = (0.06, 0.06, 0.04), (0.10, 0.10, 0.03), (0.04, 0.04, 0.01)
+BODY_SIZE, MOVER_SIZE, FOOT_SIZE = SIZES["body"], SIZES["mover"], SIZES["foot"]
 
 
 def _time(t: float) -> dict:

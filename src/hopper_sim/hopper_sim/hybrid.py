@@ -197,44 +197,43 @@ class _Flow:
         self._chunks: OrderedDict[float, tuple] = OrderedDict()
         self._steps: OrderedDict[float, np.ndarray] = OrderedDict()
 
+    @staticmethod
+    def _cached(cache: OrderedDict, h: float, make):
+        """``make(h)`` kept per step length (least recently used out beyond CACHE_LENGTHS)."""
+        key = round(h, 15)
+        value = cache.get(key)
+        if value is None:
+            value = cache[key] = make(h)
+            if len(cache) > CACHE_LENGTHS:
+                cache.popitem(last=False)
+        else:
+            cache.move_to_end(key)
+        return value
+
     def step_matrix(self, h: float) -> np.ndarray:
         """expm(A_bar h), cached per step length."""
-        key = round(h, 15)
-        E = self._steps.get(key)
-        if E is None:
-            E = self._steps[key] = scipy.linalg.expm(self.A_bar * h)
-            if len(self._steps) > CACHE_LENGTHS:
-                self._steps.popitem(last=False)
-        else:
-            self._steps.move_to_end(key)
-        return E
+        return self._cached(self._steps, h, lambda h: scipy.linalg.expm(self.A_bar * h))
 
     def max_step(self) -> float:
         return MAX_RHO_H / self.rho
 
     def chunk_tables(self, h: float):
         """Powers E^k (k = 0..CHUNK) and the convolution kernels of u and du/dt jumps."""
-        key = round(h, 15)
-        tab = self._chunks.get(key)
-        if tab is None:
-            E = scipy.linalg.expm(self.A_bar * h)
-            P = np.empty((CHUNK + 1, NX, NX))
-            P[0] = np.eye(NX)
-            for k in range(1, CHUNK + 1):
-                P[k] = E @ P[k - 1]
-            # Kernel[k, j] = P[k + 1 - j][:, col] for 1 <= j <= k (jump at the start of step j).
-            k_idx, j_idx = np.meshgrid(np.arange(CHUNK), np.arange(CHUNK), indexing="ij")
-            lag = k_idx + 1 - j_idx
-            mask = (j_idx >= 1) & (j_idx <= k_idx)
-            Ku = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IU], 0.0)
-            Ks = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IS], 0.0)
-            tab = (P, Ku, Ks)
-            self._chunks[key] = tab
-            if len(self._chunks) > CACHE_LENGTHS:
-                self._chunks.popitem(last=False)
-        else:
-            self._chunks.move_to_end(key)
-        return tab
+        return self._cached(self._chunks, h, self._make_chunk_tables)
+
+    def _make_chunk_tables(self, h: float):
+        E = self.step_matrix(h)
+        P = np.empty((CHUNK + 1, NX, NX))
+        P[0] = np.eye(NX)
+        for k in range(1, CHUNK + 1):
+            P[k] = E @ P[k - 1]
+        # Kernel[k, j] = P[k + 1 - j][:, col] for 1 <= j <= k (jump at the start of step j).
+        k_idx, j_idx = np.meshgrid(np.arange(CHUNK), np.arange(CHUNK), indexing="ij")
+        lag = k_idx + 1 - j_idx
+        mask = (j_idx >= 1) & (j_idx <= k_idx)
+        Ku = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IU], 0.0)
+        Ks = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IS], 0.0)
+        return P, Ku, Ks
 
     def taylor(self, X: np.ndarray) -> np.ndarray:
         """Taylor coefficients A_bar^m X / m!, m = 0..TAYLOR_TERMS-1 (rows)."""

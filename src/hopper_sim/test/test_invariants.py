@@ -118,13 +118,7 @@ def test_alternating_peak_force_never_sends_the_foot_through_the_ground():
         check_state(model, sim, u)
 
 
-@settings(
-    max_examples=40,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-    derandomize=True,
-    database=None,
-)
+@settings(SETTINGS, max_examples=40)
 @given(data=st.data())
 def test_pd_gains_within_their_declared_ranges_keep_every_sample_physical(data):
     """Continuous playback with a PD loop on the mover (kp up to 1e5 N/m, kd up to 1e4 N s/m,
