@@ -5,7 +5,7 @@
 #   2. create .venv and install the pinned requirements.lock into it (the venv prefix is the
 #      ROS "underlay": the wheels put share/ and lib/ there),
 #   3. rewrite the two build-machine paths baked into the wheels' CMake files,
-#   4. colcon build the workspace into install/.
+#   4. colcon build the workspace into install/ and compile the simulator kernel (numba).
 #
 # Every step is skipped when its inputs have not changed (stamps in .venv/ and build/), so a
 # second run with nothing changed takes a few seconds.
@@ -84,6 +84,10 @@ if [ ! -f install/setup.bash ] || [ "$(cat build/.src-hash 2>/dev/null)" != "$sr
   colcon build --symlink-install --event-handlers console_cohesion- \
     --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python" >&2 ||
     { log "colcon build failed (see log/latest_build)"; exit 1; }
+  # 5. compile the simulator's kernel into numba's cache (beside its source), once per change
+  log "compiling the simulator kernel (numba cache)"
+  bash -c 'source scripts/env.sh && python -m hopper_sim.fast' ||
+    { log "compiling the simulator kernel failed"; exit 1; }
   echo "$src_hash" > build/.src-hash
 fi
 log "ready: source scripts/env.sh to use the workspace by hand"

@@ -185,6 +185,7 @@ class _Flow:
         self.impact = [i for i, k in enumerate(kinds) if k in EVENT_IMPACT]
         self.is_release = np.array([k in EVENT_RELEASE for k in kinds])
         self.is_impact = np.array([k in EVENT_IMPACT for k in kinds])
+        self.is_apex = np.array([k == "apex" for k in kinds])
         self.rho = max(float(np.max(np.abs(np.linalg.eigvals(A)))), 1e-9)
         T = np.empty((TAYLOR_TERMS, NX, NX))
         T[0] = np.eye(NX)
@@ -385,7 +386,7 @@ class HybridSimulator:
             t,
             np.concatenate([r[1] for r in self._rec]),
             np.concatenate([r[2] for r in self._rec]),
-            np.concatenate([np.full(len(r[0]), int(r[3])) for r in self._rec]),
+            np.concatenate([np.full(len(r[0]), r[3], dtype=int) for r in self._rec]),
             list(self.events),
         )
 
@@ -420,10 +421,12 @@ class HybridSimulator:
         X0[IU], X0[IS] = u, 0.0
         Xe = E @ X0
         Gs, Ge = flow.R @ X0, flow.R @ Xe
-        if not (np.all(Gs > flow.tol) and np.all(Ge > 0)):
+        # A falling robot's apex guard (momentum below zero) is not armed: it cannot cross.
+        idle = flow.is_apex & (Gs < -flow.tol)
+        if not (np.all((Gs > flow.tol) | idle) and np.all((Ge > 0) | idle)):
             return False
         Ds, De = flow.Rd @ X0, flow.Rd @ Xe
-        cand = (Ds < 0) & (De > 0)
+        cand = (Ds < 0) & (De > 0) & ~idle
         if cand.any() and _hermite_dip(Gs[cand], Ge[cand], Ds[cand], De[cand], h).any():
             return False
         self.X = Xe

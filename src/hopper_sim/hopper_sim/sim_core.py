@@ -24,7 +24,8 @@ from hopper_description.actuator import OK, ActuatorLimits
 from hopper_description.model import BOTTOM, GROUND, STOP, HopperModel, S, contacts_of
 from hopper_description.parameters import HopperParams, ParameterError
 
-from .hybrid import Event, HybridSimulator, apex_state
+from .fast import FastSimulator
+from .hybrid import Event, apex_state
 from .sensors import SensorConfig, SensorModel
 
 COUNTERS = (
@@ -99,7 +100,7 @@ class SimulatorCore:
         self.k = getattr(self, "k", 0)  # samples since the start
         hops = self.sim.hops if hasattr(self, "sim") else 0
         x0 = apex_state(self.model, clearance)
-        self.sim = HybridSimulator(self.model, x0, t0=self.t)
+        self.sim = FastSimulator(self.model, x0, t0=self.t)
         self.sim.hops = hops
         self.sim.max_events = 100  # memory stays flat over any number of hops
         self.force = 0.0  # [N] applied

@@ -1,0 +1,764 @@
+"""Compiled kernel of the exact hybrid integrator for zero-order-hold input (ROS-free, numba).
+
+The same algorithm as :class:`hopper_sim.hybrid.HybridSimulator` on its zero-order-hold path
+(:meth:`~hopper_sim.hybrid.HybridSimulator.advance`): one exact exponential per period while
+no guard is near, the guard's Taylor series and safeguarded Newton for an event inside a
+period, the model's plastic reset and consistent domain after it. Every matrix comes from the
+model and from the Python integrator's flows (:func:`hopper_sim.fast.tables`): the kernel
+holds no equation of the robot, only the stepping. Events piling up at one instant end the
+call with :data:`STALL`.
+
+State, shared with the Python integrator (:class:`hopper_sim.fast.FastSimulator`):
+
+* ``X`` (9,): the augmented state ``(q, q', u, du/dt, 1)``;
+* ``fs`` (3,): time [s], last touchdown [s] (NaN before the first), end of the period [s];
+* ``ist`` (7,): domain (1..6), touchdowns, apexes, guard kind that fired last (-1 none),
+  samples and events written to the buffers, periods done (:func:`run_zoh`);
+* ``rt``/``rc`` (4,): time and contact of the last four events (the chatter rule).
+
+Guard kinds: ``c`` impact of contact ``c`` (0 ground, 1 stop, 2 bottom), ``3 + c`` its
+release, ``6`` apex.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+NX = 9
+IU, IS = 6, 7
+NTAY = 20
+APEX = 6
+OK, FULL, STALL = 0, 2, 3
+
+# Table fields (a tuple of arrays; a batch stacks each along a leading robot axis).
+(
+    E_FULL,  # (6, 9, 9) expm(A_bar h) of the period h
+    E_SUB,  # (6, 9, 9) expm(A_bar h / msub)
+    MSUB,  # (6,) substeps of a period within the Taylor range
+    TAY,  # (6, 20, 9, 9) Taylor matrices A_bar^m / m!
+    HMAX,  # (6,) longest step of the Taylor range [s]
+    NG,  # (6,) guards per domain
+    GK,  # (6, 4) guard kinds
+    GR,  # (6, 4, 9) guard rows
+    GRD,  # (6, 4, 9) their time derivatives
+    GRDD,  # (6, 4, 9) second derivatives
+    GRT,  # (6, 4, 20, 9) guard Taylor rows
+    GTOL,  # (6, 4) zero tolerance per guard
+    CORDER,  # (6, 2) active contacts of a domain, in its Jacobian's order (-1 pad)
+    NACT,  # (6,) number of active contacts
+    M2D,  # (8,) domain (1..6) of a contact bit mask, 0 if impossible
+    CROW,  # (3, 3) contact rows on q
+    COFF,  # (3,) contact offsets [m]
+    CPROJ,  # (3,) coordinate a contact's projection moves
+    LROWS,  # (6, 2, 9) contact forces of a domain as rows on X (CORDER order)
+    GACC,  # (6, 3, 9) gap accelerations of every contact in a domain, rows on X
+    IMP,  # (8, 3, 3) impulse of each contact (row) of a bit mask from q' (eq. 8)
+    DELTA,  # (6, 3, 3) plastic reset map of each domain
+    MASS,  # (3, 3) mass matrix (kinetic energy)
+) = range(23)
+
+
+@njit(cache=True, inline="always")
+def _dot(row, X):
+    s = 0.0
+    for j in range(NX):
+        s += row[j] * X[j]
+    return s
+
+
+@njit(cache=True, inline="always")
+def _matvec(A, X, out):
+    for i in range(NX):
+        s = 0.0
+        for j in range(NX):
+            s += A[i, j] * X[j]
+        out[i] = s
+
+
+@njit(cache=True)
+def _state_at(tay, X, tau, out):
+    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X."""
+    for i in range(NX):
+        out[i] = 0.0
+    p = 1.0
+    for m in range(NTAY):
+        Tm = tay[m]
+        for i in range(NX):
+            s = 0.0
+            for j in range(NX):
+                s += Tm[i, j] * X[j]
+            out[i] += p * s
+        p *= tau
+
+
+@njit(cache=True)
+def _coef(grt, X, out):
+    for m in range(NTAY):
+        out[m] = _dot(grt[m], X)
+
+
+@njit(cache=True)
+def _poly(c, n0, tau):
+    """sum_{m >= n0} c[m] tau^(m - n0)."""
+    f = 0.0
+    for m in range(NTAY - 1, n0 - 1, -1):
+        f = f * tau + c[m]
+    return f
+
+
+@njit(cache=True)
+def _root(c, n0, lo, hi):
+    """Root in [lo, hi] of the polynomial c[n0:] with p(lo) > 0 >= p(hi): Newton safeguarded
+    by bisection (hybrid._root)."""
+    tau = hi
+    for _ in range(60):
+        f, df = c[NTAY - 1], 0.0
+        for m in range(NTAY - 2, n0 - 1, -1):
+            df = df * tau + f
+            f = f * tau + c[m]
+        if f > 0:
+            lo = tau
+        else:
+            hi = tau
+        tau_n = tau - f / df if df != 0 else 0.5 * (lo + hi)
+        if not lo < tau_n < hi:
+            tau_n = 0.5 * (lo + hi)
+        if abs(tau_n - tau) < 1e-15 or hi - lo < 1e-15:
+            return tau_n
+        tau = tau_n
+    return tau
+
+
+@njit(cache=True)
+def _scan_root(c, n0, h):
+    """First root after a sign change on 32 points of (0, h] (-1 if none)."""
+    prev = 0.0
+    for i in range(1, 33):
+        ts = h * i / 32.0
+        if _poly(c, n0, ts) <= 0.0:
+            return _root(c, n0, prev, ts)
+        prev = ts
+    return -1.0
+
+
+@njit(cache=True)
+def _reentry(c, h, zero):
+    """hybrid._reentry: 0 if the guard turns negative at once, the first return to zero in
+    (0, h] after it turned positive, -1 if it stays positive."""
+    j = -1
+    p = h
+    for m in range(1, NTAY):
+        if abs(c[m]) * p > zero:
+            j = m
+            break
+        p *= h
+    if j < 0:
+        return -1.0
+    if c[j] < 0:
+        return 0.0
+    prev = 0.0
+    for i in range(1, 33):
+        ts = h * i / 32.0
+        if _poly(c, 0, ts) <= 0.0:
+            return _root(c, j, prev, ts)
+        prev = ts
+    return -1.0
+
+
+@njit(cache=True)
+def _hermite_dip(g0, g1, d0, d1, h):
+    """Whether the cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
+    c = d0 * h
+    b = 3 * (g1 - g0) - 2 * d0 * h - d1 * h
+    a = 2 * (g0 - g1) + d0 * h + d1 * h
+    disc = b * b - 3 * a * c
+    sq = math.sqrt(max(disc, 0.0))
+    for k in range(2):
+        if a != 0:
+            s = (-b + sq) / (3 * a) if k == 0 else (-b - sq) / (3 * a)
+        elif b != 0:
+            s = -c / (2 * b)
+        else:
+            continue
+        if disc >= 0 and 0 < s < 1 and ((a * s + b) * s + c) * s + g0 <= 0:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _contact_of(kind):
+    if kind < 0 or kind == APEX:
+        return -1
+    return kind % 3
+
+
+@njit(cache=True)
+def _consistent_domain(tb, n, X, tol):
+    """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
+    separating; the largest subset with compressive forces whose released contacts
+    accelerate apart."""
+    gaps = np.empty(3)
+    rates = np.empty(3)
+    for c in range(3):
+        gaps[c] = tb[CROW][n, c, 0] * X[0] + tb[CROW][n, c, 1] * X[1] + tb[CROW][n, c, 2] * X[2]
+        gaps[c] += tb[COFF][n, c]
+        rates[c] = tb[CROW][n, c, 0] * X[3] + tb[CROW][n, c, 1] * X[4] + tb[CROW][n, c, 2] * X[5]
+    cand = np.empty(3, np.int64)
+    nc = 0
+    for c in (1, 2, 0):  # stop, bottom, ground: the model's order
+        if gaps[c] <= tol and rates[c] <= tol:
+            cand[nc] = c
+            nc += 1
+    subsets = np.empty(8, np.int64)
+    ns = 1
+    subsets[0] = 0
+    for i in range(nc):
+        for s in range(ns):
+            subsets[ns + s] = subsets[s] | (1 << cand[i])
+        ns *= 2
+    for size in range(nc, -1, -1):  # larger first, generation order within a size
+        for s in range(ns):
+            mask = subsets[s]
+            if (mask & 6) == 6:
+                continue
+            cnt = (mask & 1) + ((mask >> 1) & 1) + ((mask >> 2) & 1)
+            if cnt != size:
+                continue
+            d = tb[M2D][n, mask] - 1
+            good = True
+            for i in range(tb[NACT][n, d]):
+                if _dot(tb[LROWS][n, d, i], X) < -tol:
+                    good = False
+            if not good:
+                continue
+            for i in range(nc):
+                c = cand[i]
+                if (mask >> c) & 1 == 0 and _dot(tb[GACC][n, d, c], X) < -tol:
+                    good = False
+            if good:
+                return d + 1
+    mask = 0
+    for i in range(nc):
+        mask |= 1 << cand[i]
+    return tb[M2D][n, mask]
+
+
+@njit(cache=True)
+def _kinetic(M, X):
+    e = 0.0
+    for i in range(3):
+        for j in range(3):
+            e += 0.5 * X[3 + i] * M[i, j] * X[3 + j]
+    return e
+
+
+@njit(cache=True)
+def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
+    n = ist[4]
+    if n < len(rec_t):
+        rec_t[n] = t
+        for i in range(6):
+            rec_x[n, i] = X[i]
+        rec_u[n] = X[IU]
+        rec_d[n] = d
+        ist[4] = n + 1
+
+
+@njit(cache=True)
+def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
+    """Apply the event of guard g of the current domain at Xev (time fs[0])."""
+    d0 = ist[0]
+    kind = tb[GK][n, d0 - 1, g]
+    for i in range(NX):
+        X[i] = Xev[i]
+    xm = np.empty(6)
+    for i in range(6):
+        xm[i] = X[i]
+    loss = 0.0
+    if record:
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, d0)
+    after = d0
+    if kind < 3:  # impact: close the gap exactly, plastic reset onto the consistent set
+        c = kind
+        i = tb[CPROJ][n, c]
+        gap = tb[CROW][n, c, 0] * X[0] + tb[CROW][n, c, 1] * X[1] + tb[CROW][n, c, 2] * X[2]
+        X[i] -= (gap + tb[COFF][n, c]) / tb[CROW][n, c, i]
+        active = np.empty(3, np.int64)
+        na = 0
+        for k in range(tb[NACT][n, d0 - 1]):
+            active[na] = tb[CORDER][n, d0 - 1, k]
+            na += 1
+        active[na] = c
+        na += 1
+        while True:
+            mask = 0
+            for k in range(na):
+                mask |= 1 << active[k]
+            bad = -1
+            for k in range(na):
+                a = active[k]
+                lam = (
+                    tb[IMP][n, mask, a, 0] * X[3]
+                    + tb[IMP][n, mask, a, 1] * X[4]
+                    + tb[IMP][n, mask, a, 2] * X[5]
+                )
+                if lam < -1e-12:
+                    bad = k
+                    break
+            if bad < 0:
+                break
+            for k in range(bad, na - 1):
+                active[k] = active[k + 1]
+            na -= 1
+        e0 = _kinetic(tb[MASS][n], X)
+        dp = tb[M2D][n, mask] - 1
+        v0, v1, v2 = X[3], X[4], X[5]
+        D = tb[DELTA]
+        for r in range(3):
+            X[3 + r] = D[n, dp, r, 0] * v0 + D[n, dp, r, 1] * v1 + D[n, dp, r, 2] * v2
+        loss = e0 - _kinetic(tb[MASS][n], X)
+        after = _consistent_domain(tb, n, X, 1e-9)
+        if kind == 0:
+            ist[1] += 1
+            fs[1] = fs[0]
+    elif kind < APEX:
+        c = kind - 3
+        mask = 0
+        for k in range(tb[NACT][n, d0 - 1]):
+            mask |= 1 << tb[CORDER][n, d0 - 1, k]
+        after = tb[M2D][n, mask & ~(1 << c)]
+    else:
+        ist[2] += 1
+    ist[0] = after
+    ist[3] = kind
+    # the chatter memory: newest last
+    for k in range(3):
+        rt[k], rc[k] = rt[k + 1], rc[k + 1]
+    rt[3], rc[3] = fs[0], _contact_of(kind)
+    ne = ist[5]
+    if ne < ev_i.shape[0]:
+        ev_f[ne, 0] = fs[0]
+        ev_f[ne, 1] = loss
+        for i in range(6):
+            ev_f[ne, 2 + i] = xm[i]
+            ev_f[ne, 8 + i] = X[i]
+        ev_i[ne, 0] = kind
+        ev_i[ne, 1] = d0
+        ev_i[ne, 2] = after
+        ev_i[ne, 3] = ist[1]
+        ist[5] = ne + 1
+    if record and (after != d0 or kind < 3):
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, after)
+
+
+@njit(cache=True)
+def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
+    """A contact closed at rest: the domain changes, the state does not (no impact)."""
+    d0 = ist[0]
+    ne = ist[5]
+    if ne < ev_i.shape[0]:
+        ev_f[ne, 0], ev_f[ne, 1] = fs[0], 0.0
+        for i in range(6):
+            ev_f[ne, 2 + i] = X0[i]
+            ev_f[ne, 8 + i] = X0[i]
+        ev_i[ne, 0], ev_i[ne, 1], ev_i[ne, 2], ev_i[ne, 3] = kind, d0, new, ist[1]
+        ist[5] = ne + 1
+    for k in range(3):
+        rt[k], rc[k] = rt[k + 1], rc[k + 1]
+    rt[3], rc[3] = fs[0], _contact_of(kind)
+    if record:
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X0, new)
+    ist[0] = new
+    ist[3] = kind
+
+
+@njit(cache=True)
+def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work):
+    """hybrid.HybridSimulator._segment for one held force over ``length`` [s]."""
+    d = ist[0] - 1
+    ng = tb[NG][n, d]
+    gk = tb[GK][n, d]
+    R, Rd, Rdd, tol = tb[GR][n, d], tb[GRD][n, d], tb[GRDD][n, d], tb[GTOL][n, d]
+    hm = tb[HMAX][n, d]
+    K = 1
+    h = length
+    split = False
+    if h > hm * (1 + 1e-12):
+        K = math.ceil(h / hm - 1e-9)
+        h = h / K
+        split = True
+    X0 = work[0]
+    for i in range(NX):
+        X0[i] = X[i]
+    X0[IU], X0[IS] = u, 0.0
+    # A new input can make a contact force tensile at once: release first.
+    gmin, gi = 0.0, -1
+    for g in range(ng):
+        if 3 <= gk[g] < APEX:
+            v = _dot(R[g], X0)
+            if gi < 0 or v < gmin:
+                gmin, gi = v, g
+    if gi >= 0 and gmin < -1e-9:
+        _fire(tb, n, gi, X0, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+        return OK
+    # ... or press a contact that touches at rest (gap and gap velocity zero): close it.
+    jf = ist[3]
+    released = _contact_of(jf) if 3 <= jf < APEX else -1
+    for g in range(ng):
+        if gk[g] < 3 and gk[g] != released:
+            if (
+                abs(_dot(R[g], X0)) <= 1e-9
+                and abs(_dot(Rd[g], X0)) <= 1e-9
+                and _dot(Rdd[g], X0) < -1e-9
+            ):
+                new = _consistent_domain(tb, n, X0, 1e-12)
+                if new != ist[0]:
+                    _closed_at_rest(gk[g], new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+                    return OK
+                break
+    ist[3] = -1
+    # contacts that closed and released at this very instant (no instant reversal)
+    chat = np.zeros(3, np.int64)
+    for k in range(4):
+        if rt[k] == fs[0] and rc[k] >= 0:
+            chat[rc[k]] += 1
+    coef = work[3]
+    reentry = work[4][:4]
+    for g in range(4):
+        reentry[g] = -2.0
+    Xs, Xe, Xv = work[0], work[1], work[2]
+    if split and full:
+        E = tb[E_SUB][n, d]
+    else:
+        E = tb[E_FULL][n, d]
+    cached = full  # the period's exponential (or its substep); else the Taylor series
+    for k in range(K):
+        if cached:
+            _matvec(E, Xs, Xe)
+        else:
+            _state_at(tb[TAY][n, d], Xs, h, Xe)
+        any_cross = False
+        cross = np.zeros(4, np.bool_)
+        for g in range(ng):
+            Gs, Ge = _dot(R[g], Xs), _dot(R[g], Xe)
+            armed = Gs > tol[g]
+            if k == 0 and not armed and abs(Gs) <= tol[g] and 3 <= gk[g] < APEX:
+                if _dot(Rd[g], Xs) < 0 and gk[g] != jf and chat[gk[g] - 3] < 2:
+                    armed = True
+            if armed:
+                if Ge <= 0:
+                    cross[g] = True
+                else:
+                    Ds, De = _dot(Rd[g], Xs), _dot(Rd[g], Xe)
+                    if Ds < 0 and De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
+                        cross[g] = True
+            elif k == 0 and abs(Gs) <= tol[g] and gk[g] != APEX:
+                _coef(tb[GRT][n, d, g], Xs, coef)
+                tau = _reentry(coef, h, tol[g])
+                c = _contact_of(gk[g])
+                if tau >= 0 and not (tau == 0.0 and chat[c] >= 2):
+                    reentry[g] = tau
+                    cross[g] = True
+            elif k > 0 and gk[g] < 3 and Ge < -tol[g]:
+                cross[g] = True
+            any_cross |= cross[g]
+        if not any_cross:
+            fs[0] += h
+            if k == K - 1:
+                for i in range(NX):
+                    X[i] = Xe[i]
+            if record:
+                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
+            for i in range(NX):
+                Xs[i] = Xe[i]
+            continue
+        # the earliest root inside this step
+        best_tau, best_g = -1.0, -1
+        for g in range(ng):
+            if not cross[g]:
+                continue
+            Gs, Ge = _dot(R[g], Xs), _dot(R[g], Xe)
+            _coef(tb[GRT][n, d, g], Xs, coef)
+            if k == 0 and reentry[g] > -2.0:
+                tau = reentry[g]
+            elif Gs <= 0:
+                tau = 0.0
+            elif Ge <= 0:
+                tau = _root(coef, 0, 0.0, h)
+            else:
+                tau = _scan_root(coef, 0, h)
+                if tau < 0:
+                    continue
+            if best_g < 0 or tau < best_tau:
+                best_tau, best_g = tau, g
+        if best_g < 0:  # a false alarm of the interpolant: accept the step
+            fs[0] += h
+            for i in range(NX):
+                X[i] = Xe[i]
+            if record:
+                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
+            return OK
+        _state_at(tb[TAY][n, d], Xs, best_tau, Xv)
+        fs[0] += best_tau
+        _fire(tb, n, best_g, Xv, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+        return OK
+    return OK
+
+
+# The hot table: per domain the exponential of the period on the part of the state that a
+# held force moves (rows and columns of q, q', and the columns of u and of the constant: with
+# du/dt = 0 the other entries multiply zero), the guard rows and their derivatives on the same
+# columns, tolerances, kinds and the guard count: a period reads one array and does 6 x 8
+# multiply-adds for the state and 8 per guard.
+HC = (0, 1, 2, 3, 4, 5, 6, 8)  # columns of X used
+H_E, H_R, H_RD, H_TOL, H_K, H_NG = 0, 48, 80, 112, 116, 120
+HOT_WIDTH = 121
+
+
+def hot_table(tb):
+    """The hot table (robots, 6, HOT_WIDTH) of stacked tables (plain numpy). Missing guards
+    are padded with the constant 1, which never crosses."""
+    cols = list(HC)
+    n = tb[E_FULL].shape[0]
+    hot = np.zeros((n, 6, HOT_WIDTH))
+    hot[:, :, H_E:H_R] = tb[E_FULL][:, :, :6][..., cols].reshape(n, 6, 48)
+    rows = tb[GR][..., cols].copy()
+    missing = np.arange(4)[None, None, :] >= tb[NG][:, :, None]
+    rows[missing] = 0.0
+    rows[..., 7][missing] = 1.0
+    hot[:, :, H_R:H_RD] = rows.reshape(n, 6, 32)
+    hot[:, :, H_RD:H_TOL] = tb[GRD][..., cols].reshape(n, 6, 32)
+    hot[:, :, H_TOL:H_K] = tb[GTOL]
+    hot[:, :, H_K:H_NG] = tb[GK]
+    hot[:, :, H_NG] = tb[NG]
+    return hot
+
+
+@njit(cache=True, inline="always")
+def _hot_dot(hot, n, d, off, X):
+    s = 0.0
+    for j in range(6):
+        s += hot[n, d, off + j] * X[j]
+    return s + hot[n, d, off + 6] * X[IU] + hot[n, d, off + 7]
+
+
+@njit(cache=True)
+def _fast_period(hot, n, u, h, X, fs, ist, Xe):
+    """One full period with nothing near a guard: a single exponential (HybridSimulator.
+    _fast_period)."""
+    if ist[3] != -1:
+        return False
+    d = ist[0] - 1
+    X[IU], X[IS], X[8] = u, 0.0, 1.0
+    for i in range(6):
+        Xe[i] = _hot_dot(hot, n, d, H_E + 8 * i, X)
+    Xe[IU], Xe[IS], Xe[8] = u, 0.0, 1.0
+    for g in range(int(hot[n, d, H_NG])):
+        off = H_R + 8 * g
+        Gs = _hot_dot(hot, n, d, off, X)
+        tol = hot[n, d, H_TOL + g]
+        if hot[n, d, H_K + g] == APEX and Gs < -tol:
+            continue  # falling: the apex guard is not armed
+        Ge = _hot_dot(hot, n, d, off, Xe)
+        if not (Gs > tol and Ge > 0):
+            return False
+        Ds = _hot_dot(hot, n, d, H_RD + 8 * g, X)
+        if Ds < 0:
+            De = _hot_dot(hot, n, d, H_RD + 8 * g, Xe)
+            if De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
+                return False
+    for i in range(NX):
+        X[i] = Xe[i]
+    fs[0] += h
+    return True
+
+
+@njit(cache=True)
+def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
+    """One period of held force ``u`` [N] (HybridSimulator.advance); stops early at the
+    ``max_apex``-th apex (-1: never). Returns OK or STALL. ``hot``: :func:`hot_table`."""
+    if _fast_period(hot, n, u, h, X, fs, ist, work[1]):
+        if record:
+            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
+        return OK
+    t_end = fs[0] + h
+    fs[2] = t_end
+    same = 0
+    while t_end - fs[0] > 1e-12:
+        if max_apex >= 0 and ist[2] >= max_apex:
+            return OK
+        length = t_end - fs[0]
+        full = abs(length - h) < 1e-12
+        if full:
+            length = h
+        t_before, n_before = fs[0], ist[5]
+        status = _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work)
+        if status != OK:
+            return status
+        if fs[0] == t_before and ist[5] > n_before:
+            same += 1
+            if same >= 50:
+                return STALL
+        else:
+            same = 0
+    return OK
+
+
+@njit(cache=True)
+def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex):
+    """Periods of held forces (``forces[k]`` on the k-th period from now) of robot 0 of the
+    tables, recording grid points and both sides of events; stops at the ``max_apex``-th
+    apex or when a buffer is full (FULL, at a period's end). ``ist[6]`` counts the periods
+    done."""
+    nf = len(forces)
+    while ist[6] < nf:
+        if max_apex >= 0 and ist[2] >= max_apex:
+            return OK
+        if ist[4] + 64 > len(rec[0]) or ist[5] + 16 > ev_i.shape[0]:
+            return FULL
+        k = ist[6]
+        if _fast_period(hot, 0, forces[k], h, X, fs, ist, work[1]):  # the common case
+            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
+            ist[6] = k + 1
+            continue
+        status = advance(
+            tb, hot, 0, forces[k], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, True, work, max_apex
+        )
+        if status != OK:
+            return status
+        if max_apex >= 0 and ist[2] >= max_apex:
+            return OK
+        ist[6] = k + 1
+    return OK
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _run_block(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, lo, hi, status):
+    """Robots lo..hi-1 of a batch, period by period: one vectorized pass over the robots
+    (structure of arrays: each robot's current domain's hot row copied into a column, so the
+    pass needs no gather) takes every robot that is away from its guards; the others take
+    the event path one by one."""
+    M = hi - lo
+    A = np.empty((HOT_WIDTH, M))
+    XS = np.empty((NX, M))
+    XE = np.empty((6, M))
+    GS, GE, DS = np.empty(M), np.empty(M), np.empty(M)
+    T = np.empty(M)
+    ok = np.empty(M, np.bool_)
+    done = np.zeros(M, np.bool_)
+    dom = np.empty(M, np.int64)
+    jf = np.empty(M, np.int64)
+    rt = np.full((M, 4), np.nan)
+    rc = np.full((M, 4), -1, np.int64)
+    ev_f = np.empty((8, 14))
+    ev_i = np.empty((8, 4), np.int64)
+    rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
+    work = np.empty((5, NTAY))
+    for m in range(M):
+        n = lo + m
+        dom[m], jf[m], T[m] = ists[n, 0], ists[n, 3], fss[n, 0]
+        for k in range(HOT_WIDTH):
+            A[k, m] = hots[n, dom[m] - 1, k]
+        for i in range(NX):
+            XS[i, m] = Xs[n, i]
+    for k in range(forces_t.shape[0]):
+        U = forces_t[k, lo:hi]
+        # the vectorized pass (the robot index innermost): state at the period's end, then
+        # every guard at both ends and its rate at the start
+        for m in range(M):
+            ok[m] = jf[m] == -1 and not done[m]
+            XS[IU, m] = U[m]
+        for i in range(6):
+            b = H_E + 8 * i
+            xe, au, a1 = XE[i], A[b + 6], A[b + 7]
+            for m in range(M):
+                xe[m] = au[m] * U[m] + a1[m]
+            for j in range(6):
+                a, x = A[b + j], XS[j]
+                for m in range(M):
+                    xe[m] += a[m] * x[m]
+        for g in range(4):
+            b = H_R + 8 * g
+            bd = H_RD + 8 * g
+            au, a1, du, d1 = A[b + 6], A[b + 7], A[bd + 6], A[bd + 7]
+            for m in range(M):
+                GS[m] = au[m] * U[m] + a1[m]
+                GE[m] = GS[m]
+                DS[m] = du[m] * U[m] + d1[m]
+            for j in range(6):
+                a, ad, x, xe = A[b + j], A[bd + j], XS[j], XE[j]
+                for m in range(M):
+                    GS[m] += a[m] * x[m]
+                    GE[m] += a[m] * xe[m]
+                    DS[m] += ad[m] * x[m]
+            for m in range(M):
+                Gs, Ge, Ds = GS[m], GE[m], DS[m]
+                tol = A[H_TOL + g, m]
+                if A[H_K + g, m] == APEX and Gs < -tol:
+                    continue  # falling: the apex guard is not armed
+                if Gs <= tol or Ge <= 0:
+                    ok[m] = False
+                elif Ds < 0:  # a possible dip inside the period
+                    De = A[bd + 7, m] + A[bd + 6, m] * U[m]
+                    for j in range(6):
+                        De += A[bd + j, m] * XE[j, m]
+                    if De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
+                        ok[m] = False
+        for m in range(M):
+            if ok[m]:
+                for i in range(6):
+                    XS[i, m] = XE[i, m]
+                T[m] += h
+        # the event path, robot by robot
+        for m in range(M):
+            if ok[m] or done[m]:
+                continue
+            n = lo + m
+            X = Xs[n]
+            for i in range(NX):
+                X[i] = XS[i, m]
+            X[IS], X[8] = 0.0, 1.0
+            fs, ist = fss[n], ists[n]
+            fs[0], ist[0], ist[3], ist[5] = T[m], dom[m], jf[m], 0
+            na = ist[2]
+            s = advance(tbs, hots, n, U[m], h, X, fs, ist, rt[m], rc[m], ev_f, ev_i, rec,
+                        False, work, max_apex)  # fmt: skip
+            if ist[2] > na and na < apex_z.shape[1]:
+                for e in range(ist[5]):
+                    if ev_i[e, 0] == APEX:
+                        apex_z[n, na] = ev_f[e, 2]
+            for i in range(NX):
+                XS[i, m] = X[i]
+            T[m], jf[m] = fs[0], ist[3]
+            if ist[0] != dom[m]:
+                dom[m] = ist[0]
+                for q in range(HOT_WIDTH):
+                    A[q, m] = hots[n, dom[m] - 1, q]
+            if s != OK:
+                status[n] = s
+                done[m] = True
+            if max_apex >= 0 and ist[2] >= max_apex:
+                done[m] = True
+    for m in range(M):
+        n = lo + m
+        for i in range(NX):
+            Xs[n, i] = XS[i, m]
+        fss[n, 0], ists[n, 0], ists[n, 3] = T[m], dom[m], jf[m]
+
+
+@njit(cache=True, parallel=True)
+def run_batch(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, blocks):
+    """N robots (tables and hot tables stacked along axis 0), each with its own held forces
+    ``forces_t[k, n]`` in period k; no recording; ``blocks`` blocks of robots run in
+    parallel. ``apex_z[n, j]`` gets the body height at the j-th apex. Returns the status of
+    each robot (OK or STALL)."""
+    N = Xs.shape[0]
+    status = np.zeros(N, np.int64)
+    for b in prange(blocks):
+        lo, hi = b * N // blocks, (b + 1) * N // blocks
+        if hi > lo:
+            _run_block(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, lo, hi, status)
+    return status

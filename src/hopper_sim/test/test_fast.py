@@ -1,0 +1,81 @@
+"""The compiled kernel against the Python integrator it mirrors: the same events at the same
+times and the same states, for whole runs, for the node's period-by-period stepping and for a
+batch of robots with different parameters."""
+
+import numpy as np
+import pytest
+
+from hopper_description.model import HopperModel
+from hopper_description.parameters import default_params
+from hopper_sim.fast import FastSimulator, simulate_batch
+from hopper_sim.hybrid import HybridSimulator, ZeroOrderHold, apex_state
+
+PERIOD = 1e-3
+
+
+def pulses(n, seed, touchdown=0.2527):
+    """Held forces over n periods: a hold in flight, random half-sine pulses after touchdown,
+    random steps (every kind of event of the model, the mover's bouncing included)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * PERIOD
+    tau = (t - touchdown) % 0.58
+    amp = rng.uniform(100.0, 250.0)
+    f = np.where(tau < 0.05, amp * np.sin(np.pi * tau / 0.05), rng.uniform(-60.0, 0.0))
+    return f + rng.normal(0.0, 15.0, n)
+
+
+@pytest.mark.parametrize("name,seed", [("double", 0), ("double", 1), ("single", 2)])
+def test_kernel_run_equals_the_python_integrator(name, seed):
+    model = HopperModel(default_params(name))
+    x0 = apex_state(model, 0.3)
+    forces = pulses(1800, seed)
+    fast = FastSimulator(model, x0).run(ZeroOrderHold(forces, PERIOD), 1.8)
+    ref = HybridSimulator(model, x0).run(ZeroOrderHold(forces, PERIOD), 1.8)
+    assert [e.kind for e in fast.events] == [e.kind for e in ref.events]
+    assert len(ref.events) > 20 and len(ref.events_of("touchdown")) >= 2
+    for a, b in zip(fast.events, ref.events, strict=True):
+        assert abs(a.t - b.t) < 1e-9 and a.domain_after == b.domain_after
+        np.testing.assert_allclose(a.x_plus, b.x_plus, atol=1e-9)
+        assert a.energy_loss == pytest.approx(b.energy_loss, abs=1e-9)
+    assert len(fast.t) == len(ref.t)
+    np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
+    np.testing.assert_array_equal(fast.domain, ref.domain)
+    np.testing.assert_allclose(fast.u, ref.u, atol=1e-12)
+
+
+def test_node_stepping_equals_the_python_integrator():
+    """Period by period, as the simulator node steps: events, hop count, touchdown time."""
+    model = HopperModel(default_params("double"))
+    x0 = apex_state(model, 0.3)
+    fast, ref = FastSimulator(model, x0), HybridSimulator(model, x0)
+    for k, u in enumerate(pulses(1500, 3)):
+        ea, eb = fast.advance(u, PERIOD, record=False), ref.advance(u, PERIOD, record=False)
+        assert [e.kind for e in ea] == [e.kind for e in eb], k
+        assert fast.domain == ref.domain and fast.hops == ref.hops
+    np.testing.assert_allclose(fast.x, ref.x, atol=1e-9)
+    assert fast.t == pytest.approx(ref.t, abs=1e-12)
+    assert fast.t_touchdown == pytest.approx(ref.t_touchdown, abs=1e-9)
+    assert fast.hops == ref.hops >= 2
+
+
+def test_a_batch_of_different_robots_equals_each_run_alone():
+    base = default_params("double")
+    sets = [
+        base,
+        base.replace(k_p=0.8 * base.k_p, c_s=1.5 * base.c_s),
+        base.replace(m_mover=1.05 * base.m_mover, k_s=0.9 * base.k_s),
+        default_params("single"),
+    ]
+    models = [HopperModel(p) for p in sets]
+    x0s = [apex_state(m, 0.3) for m in models]
+    forces = pulses(800, 4)
+    x, t, domain, hops, apex_z, status = simulate_batch(models, x0s, forces, PERIOD, max_apex=1)
+    assert (status == 0).all()
+    for i, m in enumerate(models):
+        sim = HybridSimulator(m, x0s[i])
+        ref = sim.run(ZeroOrderHold(forces, PERIOD), 0.8, max_apex=1)
+        apex = ref.events_of("apex")[0]
+        assert t[i] == pytest.approx(apex.t, abs=1e-9)
+        assert apex_z[i, 0] == pytest.approx(apex.x_minus[0], abs=1e-9)
+        np.testing.assert_allclose(x[i], ref.x[-1], atol=1e-9)
+        assert hops[i] == sim.hops >= 1 and domain[i] == int(apex.domain_after)
