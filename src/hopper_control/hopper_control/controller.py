@@ -151,65 +151,29 @@ class PlaybackController:
             self._last_state, self.stopped = now, False
         if self.cfg.zero_current:
             return Command(0.0, 0.0, 0.0, Source.MANUAL)
-        if not (math.isfinite(y) and math.isfinite(yd)):
-            return Command(0.0, 0.0, 0.0, Source.SAFE)
-        c = self.cfg
-        tau = self._since_restart(tau, stance)
-        ahead = c.actuation_delay + 0.5 * c.period  # the acting interval's middle
-        start = c.actuation_delay - time_to_touchdown  # since the predicted touchdown
-        if start + c.period > 0.0:  # (False for NaN)
-            if start >= 0.0:
-                return self._at(start + 0.5 * c.period, y, yd, ahead)
-            flight = -start  # [s] of the interval before the touchdown
-            new = self._at(0.5 * (c.period - flight), y, yd, ahead)
-            if self.locked_before_touchdown:
-                ff = (1.0 - flight / c.period) * new.feedforward
-                return Command(self._sat(ff + new.feedback), ff, new.feedback, new.source)
-            old = self._at(tau + c.actuation_delay + 0.5 * flight, y, yd, ahead)
-            w = flight / c.period
-            ff = w * old.feedforward + (1.0 - w) * new.feedforward
-            return Command(self._sat(ff), ff, 0.0, Source.PLAYBACK)
-        return self._at(tau + ahead, y, yd, ahead)
+        c, tr = self.cfg, self.traj
+        tau, self._restart = since_restart(
+            tau, stance, self._restart, tr.duration, c.standing_restart
+        )
+        ff, fb, source = playback_command(
+            tau, y, yd, time_to_touchdown, c.actuation_delay, c.period,
+            self.locked_before_touchdown, *self._profile,
+        )  # fmt: skip
+        return Command(self._sat(ff + fb), ff, fb, Source(source))
 
-    def _since_restart(self, tau: float, stance: bool) -> float:
-        """``tau`` counted from the latest restart of a standing robot (a new touchdown, a
-        smaller ``tau``, ends the restart)."""
-        if not math.isfinite(tau) or tau < self._restart:
-            self._restart = 0.0
-            return tau
-        if stance and tau - self._restart > self.traj.duration + self.cfg.standing_restart:
-            self._restart = tau
-        return tau - self._restart
+    @property
+    def _profile(self) -> tuple:
+        """The arguments of :func:`profile_command` after ``tau, y, yd, ahead``."""
+        tr, c = self.traj, self.cfg
+        return (
+            tr.step, tr.u, tr.y_ref, tr.yd_ref, tr.duration, tr.hold_force,
+            self.actuated_end, c.kp, c.kd, c.lock_pulse_force, c.lock_pulse_duration,
+        )  # fmt: skip
 
     def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
-        """The profile's command at ``tau`` [s] since touchdown (hold outside the profile);
-        ``ahead`` [s] separates the sample from ``tau``. PD acts on the tracking error at the
-        sample extrapolated ``ahead`` (first order): a delayed loop's feedback then acts on the
-        error it will meet, and a loop that tracks exactly gets no feedback (comparing the
-        sampled velocity with the reference ``ahead`` of it would leave a bias of the
-        reference's acceleration times ``ahead``, which moved the single-spring hop's apex by
-        centimetres)."""
-        tr, c = self.traj, self.cfg
-        if not math.isfinite(tau):  # before the first touchdown: hold the mover (or nothing)
-            hold = tr.hold_force
-            return Command(self._sat(hold), hold, 0.0, Source.HOLD if hold else Source.NONE)
-        if tau > tr.duration:  # a late touchdown: the profile's last force holds
-            ff = float(tr.u[-1])
-            return Command(self._sat(ff), ff, 0.0, Source.HOLD if ff else Source.NONE)
-        ff = _interp(tau, tr.step, tr.u)
-        source = Source.PLAYBACK
-        end = self.actuated_end
-        if c.lock_pulse_force and end <= tau < end + c.lock_pulse_duration:
-            ff = -abs(c.lock_pulse_force)
-            source = Source.LOCK_PULSE
-        fb = 0.0
-        if (c.kp or c.kd) and source == Source.PLAYBACK:
-            e = _interp(tau - ahead, tr.step, tr.y_ref) - y
-            ed = _interp(tau - ahead, tr.step, tr.yd_ref) - yd
-            fb = c.kp * (e + ed * ahead) + c.kd * ed
-            source = Source.FEEDBACK
-        f = self._sat(ff + fb)
-        return Command(f, ff, fb, source if math.isfinite(ff + fb) else Source.SAFE)
+        """The profile's command at ``tau`` [s] since touchdown (:func:`profile_command`)."""
+        ff, fb, source = profile_command(tau, y, yd, ahead, *self._profile)
+        return Command(self._sat(ff + fb), ff, fb, Source(source))
 
     def check_timeout(self, now: float) -> Command | None:
         """The safe stop, once, when no state came for ``state_timeout`` [s] of wall time."""
@@ -232,6 +196,92 @@ def _interp(tau: float, step: float, values) -> float:
     if i < 0:
         return float(values[0])
     if i >= len(values) - 1:
-        return float(values[-1])
+        return float(values[len(values) - 1])
     w = f - i
     return float(values[i] * (1.0 - w) + values[i + 1] * w)
+
+
+# The law itself, as plain functions of numbers and arrays: the controller above calls them, and
+# a study compiles the same functions into its batch loop (one copy of the law).
+_NONE, _PLAYBACK, _FEEDBACK, _LOCK, _HOLD, _SAFE = 0, 1, 2, 3, 4, 5
+
+
+def since_restart(tau, stance, restart, duration, standing_restart):
+    """``(tau, restart)``: ``tau`` [s] counted from the latest restart of a standing robot (a
+    new touchdown, a smaller ``tau``, ends the restart); in stance ``standing_restart`` [s]
+    past the profile's ``duration`` the profile restarts."""
+    if not math.isfinite(tau) or tau < restart:
+        return tau, 0.0
+    if stance and tau - restart > duration + standing_restart:
+        restart = tau
+    return tau - restart, restart
+
+
+def playback_command(
+    tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown,
+    step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd, lock_force, lock_duration,
+):  # fmt: skip
+    """``(feedforward, feedback, source)`` [N, N, Source] for the period the command acts in
+    (:meth:`PlaybackController.command`): the acting interval [delay, delay + period] from the
+    sample, its middle on the profile; when the predicted touchdown falls in or before it,
+    the profile restarts there (the locked-flight and free-flight splits of the docstring
+    there). Saturation is the caller's."""
+    if not (math.isfinite(y) and math.isfinite(yd)):
+        return 0.0, 0.0, _SAFE
+    ahead = delay + 0.5 * period  # the acting interval's middle
+    start = delay - time_to_touchdown  # since the predicted touchdown
+    if start + period > 0.0:  # (False for NaN)
+        if start >= 0.0:
+            return profile_command(
+                start + 0.5 * period, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
+                actuated_end, kp, kd, lock_force, lock_duration,
+            )  # fmt: skip
+        flight = -start  # [s] of the interval before the touchdown
+        ff_new, fb_new, src_new = profile_command(
+            0.5 * (period - flight), y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
+            actuated_end, kp, kd, lock_force, lock_duration,
+        )  # fmt: skip
+        if locked_before_touchdown:
+            return (1.0 - flight / period) * ff_new, fb_new, src_new
+        ff_old, _fb, _src = profile_command(
+            tau + delay + 0.5 * flight, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
+            actuated_end, kp, kd, lock_force, lock_duration,
+        )  # fmt: skip
+        w = flight / period
+        return w * ff_old + (1.0 - w) * ff_new, 0.0, _PLAYBACK
+    return profile_command(
+        tau + ahead, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp,
+        kd, lock_force, lock_duration,
+    )  # fmt: skip
+
+
+def profile_command(
+    tau, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd,
+    lock_force, lock_duration,
+):  # fmt: skip
+    """``(feedforward, feedback, source)`` of the profile at ``tau`` [s] since touchdown (the
+    hold outside the profile); ``ahead`` [s] separates the sample from ``tau``. PD acts on the
+    tracking error at the sample extrapolated ``ahead`` (first order): a delayed loop's
+    feedback then acts on the error it will meet, and a loop that tracks exactly gets no
+    feedback (comparing the sampled velocity with the reference ``ahead`` of it would leave a
+    bias of the reference's acceleration times ``ahead``, which moved the single-spring hop's
+    apex by centimetres)."""
+    if not math.isfinite(tau):  # before the first touchdown: hold the mover (or nothing)
+        return hold, 0.0, (_HOLD if hold else _NONE)
+    if tau > duration:  # a late touchdown: the profile's last force holds
+        ff = float(u[len(u) - 1])
+        return ff, 0.0, (_HOLD if ff else _NONE)
+    ff = _interp(tau, step, u)
+    source = _PLAYBACK
+    if lock_force and actuated_end <= tau < actuated_end + lock_duration:
+        ff = -abs(lock_force)
+        source = _LOCK
+    fb = 0.0
+    if (kp or kd) and source == _PLAYBACK:
+        e = _interp(tau - ahead, step, y_ref) - y
+        ed = _interp(tau - ahead, step, yd_ref) - yd
+        fb = kp * (e + ed * ahead) + kd * ed
+        source = _FEEDBACK
+    if not math.isfinite(ff + fb):
+        source = _SAFE
+    return ff, fb, source

@@ -294,9 +294,7 @@ class PhaseEstimator:
             # flight estimate of the foot to the ground, within the periods since then.
             t_td = self._candidate_t
             if self._flight_prev is not None:
-                tf, zf, vf = self._flight_prev
-                if vf < -1e-6:
-                    t_td = min(max(tf + zf / -vf, tf), t)
+                t_td = touchdown_time(*self._flight_prev, t, t_td)
             self.t_touchdown = t_td
             ev.append(("touchdown", a, b))
         if a.stance and not b.stance:
@@ -323,15 +321,8 @@ class PhaseEstimator:
             return math.nan
         X = self._X9
         X[:6], X[6] = self.x, u
-        ahead = rows @ X
-        below = np.flatnonzero(ahead <= 0.0)
-        if not len(below):
-            return math.nan
-        j = int(below[0])
-        g0 = float(ahead[j - 1]) if j else float(self._foot_row @ self.x[:3]) + self._foot_offset
-        g1 = float(ahead[j])
-        frac = g0 / (g0 - g1) if g0 > 0.0 else 0.0  # linear between the two periods
-        return (j + frac) * self.cfg.period
+        gap_now = float(self._foot_row @ self.x[:3]) + self._foot_offset
+        return predicted_touchdown(rows @ X, gap_now, self.cfg.period)
 
     def _output(self, t, u, events) -> EstimatorOutput:
         m, x, d = self.model, self.x, self.domain
@@ -423,3 +414,26 @@ class SampleEstimator:
         self.counts["events"] += len(out.events)
         self.last = out
         return out, False
+
+
+# The two touchdown rules as plain functions of numbers and arrays (a study compiles the same
+# functions into its batch loop).
+def touchdown_time(tf, zf, vf, t, fallback):
+    """When the foot reached the ground [s]: the last flight estimate (time ``tf`` [s], foot
+    height ``zf`` [m], velocity ``vf`` [m/s]) extrapolated to the ground, within the periods up
+    to the sample ``t`` [s] that saw the stance; ``fallback`` [s] when the foot did not fall."""
+    if vf < -1e-6:
+        return min(max(tf + zf / -vf, tf), t)
+    return fallback
+
+
+def predicted_touchdown(ahead, gap_now, period):
+    """[s from now] until the foot's gap, ``gap_now`` [m] now and ``ahead[j]`` after j + 1
+    periods, reaches zero (linear between the two periods around it); NaN if not within
+    reach."""
+    for j in range(len(ahead)):
+        if ahead[j] <= 0.0:
+            g0 = ahead[j - 1] if j else gap_now
+            frac = g0 / (g0 - ahead[j]) if g0 > 0.0 else 0.0
+            return (j + frac) * period
+    return math.nan
