@@ -50,3 +50,28 @@ def test_design_study_fails_softly_and_resumes_after_a_kill(ros_env, tmp_path):
     # Everything is cached now: a third run computes nothing.
     third = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=300)
     assert "4 cached, 0 to run" in third.stdout, third.stdout
+
+
+def test_robustness_study_small_population(ros_env, tmp_path):
+    """A small Monte Carlo on 2 workers: 24 robots per robot and controller, 50 hops each. The
+    double spring keeps hopping open loop; the single spring mostly does not, and PD helps it."""
+    import json
+
+    cfg = tmp_path / "grid.yaml"
+    cfg.write_text(
+        "grid:\n  robot: [double, single]\n  control: [open, pd]\n  chunk: [0]\n  samples: [24]\n"
+    )
+    out = tmp_path / "robustness"
+    cmd = [str(STUDY), "robustness", "--config", str(cfg), "--out", str(out), "--workers", "2"]
+    r = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    a = json.loads((out / "answer.json").read_text())
+    assert set(a) == {"double_open", "double_pd", "single_open", "single_pd"}
+    assert all(v["samples"] == 24 for v in a.values())
+    assert a["double_open"]["hopping_fraction"] >= 0.9, a
+    assert a["single_open"]["hopping_fraction"] <= 0.5, a
+    assert a["single_pd"]["hopping_fraction"] > a["single_open"]["hopping_fraction"], a
+    assert a["double_open"]["lambda_median"] < 1.0, a
+    report = (out / "report.md").read_text()
+    assert "24 | " in report and "keep hopping" in report
+    assert (out / "robustness.png").stat().st_size > 10_000

@@ -320,3 +320,17 @@ def with_constant_hold(traj: TrajectoryFile) -> TrajectoryFile:
         t0 += p.duration
     out.u[-1] = out.u[-2]
     return out
+
+
+def trajectory_of(hop, model: HopperModel) -> TrajectoryFile:
+    """An optimal hop as the controller loads it (written to a file and read back, so the
+    loop plays exactly what a node would)."""
+    import tempfile
+    from pathlib import Path
+
+    from hopper_control.trajectory_file import load_trajectory, save_trajectory
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "hop.npz"
+        save_trajectory(path, hop, model)
+        return load_trajectory(path, model.params)

@@ -10,7 +10,6 @@ playback is stable). The report answers where the best cycle lies in k_p/k_s.
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +35,6 @@ def params_of(ratio: float):
 
 def run_point(task: dict) -> dict:
     """One grid point (``ratio``, ``clearance`` [m]); raises if no cycle can be solved."""
-    from hopper_control.trajectory_file import load_trajectory, save_trajectory
     from hopper_description.model import HopperModel
 
     from . import analysis, closed_loop
@@ -59,11 +57,7 @@ def run_point(task: dict) -> dict:
     if best is None:
         raise RuntimeError(f"no cycle converged at k_p/k_s {ratio}, {clearance} m: {costs}")
     e = analysis.efficiency(model, best)
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "hop.npz"
-        save_trajectory(path, best, model)
-        tf = load_trajectory(path, model.params)
-    rm = closed_loop.loop_return_map(model, tf)
+    rm = closed_loop.loop_return_map(model, closed_loop.trajectory_of(best, model))
     return {
         "cycle": best.cycle,
         "cost_N2s": best.cost,

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import yaml
 
-from . import design_study
+from . import design_study, robustness_study
 from .study_runner import expand_grid, run_tasks, write_table
 
-STUDIES = {"design": design_study}
+STUDIES = {"design": design_study, "robustness": robustness_study}
 
 
 def load_config(path: Path | None, study) -> dict:

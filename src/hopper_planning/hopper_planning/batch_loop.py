@@ -1,0 +1,215 @@
+"""Many robots in the sampled control loop at once, compiled (numba): the exact simulator's
+kernel, the controller's own playback law (:func:`hopper_control.controller.playback_command`)
+and the estimator's touchdown rules (:func:`hopper_control.estimator.predicted_touchdown`,
+:func:`~hopper_control.estimator.touchdown_time`), compiled from their source, sensor noise,
+an actuation delay and the touchdown detected at the sample of the period it falls in. For
+studies over thousands of robots (ROS-free).
+
+Per period of each robot: sample the true state with noise on every coordinate; in flight,
+predict the touchdown from the sample with the nominal model's flow (the estimator's rows); at
+the first sample in a stance domain (a stance within ``min_flight`` of a lift-off is the same
+hop) restart the time since touchdown at the last flight sample extrapolated to the ground;
+ask the law for the force of the period it will act in, clamp it to the actuator's peak,
+queue it ``delay`` periods, and advance the robot one period with the force due now. The
+domain is read from the simulation: the phase estimator's own filter is not in this loop (over
+the graph it agrees with the true domain at 99 % of the samples or more). The robot starts at
+the trajectory's apex with the last touchdown ``tau_apex`` ago, as the periodic hop.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+from numba import njit, prange
+
+from hopper_control import controller as _law
+from hopper_control import estimator as _est
+from hopper_control.trajectory_file import TrajectoryFile
+from hopper_description.model import HopperModel
+from hopper_sim import kernel
+from hopper_sim.fast import stacked_tables
+
+
+def _compiled(fn, **subs):
+    """``fn`` compiled with numba, its globals' named functions replaced by compiled ones (the
+    same source; the law's module stays free of numba)."""
+    g = dict(fn.__globals__)
+    g.update(subs)
+    return njit(types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__))
+
+
+_interp = _compiled(_law._interp)
+_profile_command = _compiled(_law.profile_command, _interp=_interp)
+_playback_command = _compiled(_law.playback_command, profile_command=_profile_command)
+_since_restart = _compiled(_law.since_restart)
+_predicted_touchdown = _compiled(_est.predicted_touchdown)
+_touchdown_time = _compiled(_est.touchdown_time)
+
+# failure codes of a run
+HOPPING, NO_APEX, STALLED = 0, 1, 2
+STANCE = (3, 4, 6)  # Domain values of the stance domains
+
+
+@njit(parallel=True)
+def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, apex_out, status):
+    (step, u, y_ref, yd_ref, duration, hold, actuated_end, tau_apex, locked_before) = prof
+    (kp, kd, period, f_peak, standing_restart, max_flight, delay_known, min_flight) = cfg
+    N = len(seeds)
+    for n in prange(N):
+        # numba's per-thread generator, seeded per robot: a robot's noise does not depend on
+        # the thread that runs it (numba has no np.random.Generator)
+        np.random.seed(seeds[n])  # noqa: NPY002
+        X = np.zeros(kernel.NX)
+        for i in range(6):
+            X[i] = x0[n, i]
+        X[8] = 1.0
+        fs = np.array([0.0, np.nan, 0.0])
+        ist = np.zeros(7, np.int64)
+        ist[3] = -1
+        ist[0] = kernel._consistent_domain(tbs, n, X, 1e-9)
+        rt = np.full(4, np.nan)
+        rc = np.full(4, -1, np.int64)
+        ev_f = np.empty((16, 14))
+        ev_i = np.empty((16, 4), np.int64)
+        rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
+        work = np.empty((5, kernel.NTAY))
+        xm = np.zeros(kernel.NX)  # the sample, as the estimator sees it
+        xm[8] = 1.0
+        foot = tbs[kernel.CROW][n, 0]
+        foot0 = tbs[kernel.COFF][n, 0]
+        queue = np.zeros(4)
+        ahead = np.empty(ahead_rows.shape[1])
+        d = delays[n]
+        ctrl_delay = (d if delay_known else 0) * period
+        t_td = -tau_apex
+        t_liftoff = -1e9
+        prev_stance = False
+        tf, zf, vf = np.nan, np.nan, 0.0  # the last flight sample: time, foot gap, velocity
+        restart = 0.0
+        applied = 0.0
+        hops = 0
+        last_apex = 0.0
+        k = 0
+        status[n] = HOPPING
+        while hops < n_hops:
+            t = fs[0]
+            for i in range(3):
+                xm[i] = X[i] + noise[0] * np.random.standard_normal()  # noqa: NPY002
+                xm[3 + i] = X[3 + i] + noise[1] * np.random.standard_normal()  # noqa: NPY002
+            xm[kernel.IU] = applied
+            gap = foot[0] * xm[0] + foot[1] * xm[1] + foot[2] * xm[2] + foot0
+            rate = foot[0] * xm[3] + foot[1] * xm[4] + foot[2] * xm[5]
+            dom = ist[0]
+            stance = dom == 3 or dom == 4 or dom == 6
+            if stance and not prev_stance and t - t_liftoff >= min_flight:
+                t_td = _touchdown_time(tf, zf, vf, t, t) if tf == tf else t
+            if prev_stance and not stance:
+                t_liftoff = t
+            prev_stance = stance
+            ttd = np.nan
+            if not stance:
+                tf, zf, vf = t, gap, rate
+                for j in range(ahead.shape[0]):
+                    acc = 0.0
+                    for i in range(kernel.NX):
+                        acc += ahead_rows[dom - 1, j, i] * xm[i]
+                    ahead[j] = acc
+                ttd = _predicted_touchdown(ahead, gap, period)
+            tau, restart = _since_restart(t - t_td, stance, restart, duration, standing_restart)
+            ff, fb, _src = _playback_command(
+                tau, xm[1], xm[4], ttd, ctrl_delay, period, locked_before, step, u, y_ref,
+                yd_ref, duration, hold, actuated_end, kp, kd, 0.0, 0.0,
+            )  # fmt: skip
+            f = ff + fb
+            f = max(-f_peak, min(f_peak, f)) if math.isfinite(f) else 0.0
+            queue[(k + d) % 4] = f
+            applied = queue[k % 4]
+            k += 1
+            if kernel._fast_period(hots, n, applied, period, X, fs, ist, work[1]):
+                if fs[0] - last_apex > max_flight:
+                    status[n] = NO_APEX
+                    break
+                continue  # nothing near a guard (most periods): no event
+            ist[5] = 0
+            s = kernel.advance(
+                tbs, hots, n, applied, period, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work,
+                -1,
+            )  # fmt: skip
+            for e in range(ist[5]):
+                if ev_i[e, 0] == kernel.APEX and hops < n_hops:
+                    q0, q1, q2 = ev_f[e, 2], ev_f[e, 3], ev_f[e, 4]
+                    apex_out[n, hops] = foot[0] * q0 + foot[1] * q1 + foot[2] * q2 + foot0
+                    hops += 1
+                    last_apex = ev_f[e, 0]
+            if s != kernel.OK:
+                status[n] = STALLED
+                break
+            if fs[0] - last_apex > max_flight:
+                status[n] = NO_APEX
+                break
+
+
+def run_loops(
+    models: list[HopperModel],
+    traj: TrajectoryFile,
+    kp: float = 0.0,
+    kd: float = 0.0,
+    delays=0,
+    noise=(0.0, 0.0),
+    seeds=None,
+    hops: int = 50,
+    period: float = 1e-3,
+    delay_known: bool = True,
+    x0=None,
+    max_time_per_hop: float = 3.0,
+    traj_params=None,
+):
+    """Run each robot (its own parameter set, the same trajectory and gains) for ``hops``
+    hops. ``delays`` [periods]: 0-3 per robot or one for all; ``noise``: standard deviations of
+    the sampled positions [m] and velocities [m/s]; ``seeds``: of each robot's noise (default
+    its index); ``delay_known``: the law evaluates the profile that far ahead (as the nodes are
+    configured); ``traj_params``: the nominal parameter set of the estimator's prediction
+    (default the first robot's); ``x0``: the start state (default the trajectory's apex).
+
+    Returns ``(apex_clearance (N, hops) [m] (NaN where none), status (N,))``: status 0 hopped
+    every hop, 1 no apex within ``max_time_per_hop`` [s], 2 events piled up at one instant."""
+    N = len(models)
+    tb = stacked_tables(models, period)
+    *tbs, hots = tb
+    tbs = tuple(tbs)
+    d = np.broadcast_to(np.asarray(delays, np.int64), (N,)).copy()
+    if (d < 0).any() or (d > 3).any():
+        raise ValueError("delays: 0 to 3 periods")
+    seeds = np.arange(N, dtype=np.int64) if seeds is None else np.asarray(seeds, np.int64)
+    x = np.broadcast_to(np.asarray(traj.apex_state if x0 is None else x0, float), (N, 6)).copy()
+    tr = _law.PlaybackController(traj, _Unlimited())
+    prof = (
+        float(traj.step), np.ascontiguousarray(traj.u, float),
+        np.ascontiguousarray(traj.y_ref, float), np.ascontiguousarray(traj.yd_ref, float),
+        float(traj.duration), float(traj.hold_force), float(tr.actuated_end),
+        float(traj.tau_apex), bool(tr.locked_before_touchdown),
+    )  # fmt: skip
+    f_peak = float(models[0].params.f_peak)
+    std = _law.ControllerConfig().standing_restart
+    ecfg = _est.EstimatorConfig(period=period)
+    cfg = (float(kp), float(kd), float(period), f_peak, float(std), float(max_time_per_hop),
+           bool(delay_known), float(ecfg.min_flight))  # fmt: skip
+    # The estimator's touchdown prediction, of the nominal model (the one the trajectory is
+    # for): the foot's gap 1..J periods ahead in each flight domain, rows on the sample.
+    pe = _est.PhaseEstimator(HopperModel(traj_params or models[0].params), ecfg)
+    rows = np.zeros((6, ecfg.predict_periods, kernel.NX))
+    for dom, r in pe._gap_ahead.items():
+        rows[int(dom) - 1] = r
+    apex = np.full((N, hops), np.nan)
+    status = np.zeros(N, np.int64)
+    _run(tbs, hots, prof, cfg, rows, x, np.asarray(noise, float), d, seeds, hops, apex, status)
+    return apex, status
+
+
+class _Unlimited:
+    """Stands in for the actuator limits where only the controller's profile facts are read."""
+
+    def limited(self, f):
+        return f
