@@ -26,7 +26,7 @@ def trajs():
 
 
 def test_the_compiled_law_is_the_controllers(trajs):
-    model, tf = trajs["double"]
+    _model, tf = trajs["double"]
     ctrl = law.PlaybackController(tf, batch_loop._Unlimited())
     prof = ctrl._profile
     rng = np.random.default_rng(0)
