@@ -1,5 +1,7 @@
-"""Benchmark of the exact hybrid integrator against scipy's solve_ivp with event functions,
-and against MuJoCo, the peer a user would pick for speed.
+"""Benchmark of the exact hybrid integrator (its Python path and its compiled kernel, which the
+simulator node and the studies run) against scipy's solve_ivp with event functions, and against
+MuJoCo, the peer a user would pick for speed; then the batch mode: N = 1000 robots with
+different parameters (each within 10 % of the shipped set) advanced together on every core.
 
 One 0.3 m hop of the default double-spring robot with 1 kHz zero-order-hold input (a 200 N,
 50 ms half-sine after touchdown, sampled per period), from apex to the next apex. All solvers
@@ -11,7 +13,7 @@ spring-damper contact (MuJoCo's soft constraints, time constant twice the step, 
 advises), stepped at 1e-4 and 1e-5 s; its error is its final position against the exact one.
 Prints a table, then one JSON line.
 
-    python bench/bench_simulator.py [--repeats 7]
+    python bench/bench_simulator.py [--repeats 7] [--batch 1000]
 """
 
 import argparse
@@ -23,6 +25,7 @@ import numpy as np
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
+from hopper_sim.fast import FastSimulator, run_stacked, stacked_tables
 from hopper_sim.hybrid import HybridSimulator, ZeroOrderHold, apex_state
 from hopper_sim.reference import reference_simulate
 
@@ -87,31 +90,44 @@ def mujoco_hop(mm, x0, forces, t_hop):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--batch", type=int, default=1000, help="robots of the batch mode")
     a = ap.parse_args()
     model = HopperModel(default_params("double"))
     x0 = apex_state(model, 0.3)
     duration = 0.75
     forces = hop_forces(duration)
     sim = HybridSimulator(model, x0)
+    fast = FastSimulator(model, x0)
 
     def exact():
         sim.reset(x0)
         return sim.run(ZeroOrderHold(forces, PERIOD), duration, max_apex=1)
 
+    def compiled():
+        fast.reset(x0)
+        return fast.run(ZeroOrderHold(forces, PERIOD), duration, max_apex=1)
+
+    compiled()  # compiles (or loads numba's cache) outside the timing
+
     t0 = time.perf_counter()
     tr = exact()
     cold = time.perf_counter() - t0
     t_hop = tr.t[-1]
-    exact_times, ref_times = [], []
+    exact_times, ref_times, fast_times = [], [], []
     for _ in range(a.repeats):
         t0 = time.perf_counter()
         tr = exact()
         exact_times.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
+        trf = compiled()
+        fast_times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
         _ts, xs, _evs = reference_simulate(model, x0, forces, PERIOD, t_hop, rtol=1e-10, atol=1e-12)
         ref_times.append(time.perf_counter() - t0)
     te, tref = statistics.median(exact_times), statistics.median(ref_times)
+    tf = statistics.median(fast_times)
     err = float(np.abs(tr.x[-1, :3] - xs[-1, :3]).max())
+    err_fast = float(np.abs(trf.x[-1, :3] - xs[-1, :3]).max())
     figures = {
         "hop_duration_s": round(t_hop, 6),
         "events": len(tr.events),
@@ -122,11 +138,18 @@ def main():
         "solve_ivp_realtime_factor": round(t_hop / tref, 2),
         "speedup_vs_solve_ivp": round(tref / te, 1),
         "final_position_difference_m": err,
+        "kernel_wall_ms_median": round(tf * 1e3, 3),
+        "kernel_realtime_factor": round(t_hop / tf, 1),
+        "kernel_speedup_vs_python_path": round(te / tf, 1),
+        "kernel_final_position_difference_m": err_fast,
+        "kernel_at_1000x_within_1e-6_m": t_hop / tf >= 1000 and err_fast <= 1e-6,
         "repeats": a.repeats,
     }
     print(f"one {t_hop:.3f} s hop (apex to apex), {len(tr.events)} events, 1 kHz ZOH input")
     print(f"{'solver':<28}{'median ms':>12}{'x real time':>14}")
-    print(f"{'exact (hopper_sim.hybrid)':<28}{te * 1e3:>12.2f}{t_hop / te:>14.0f}")
+    print(f"{'exact, Python path':<28}{te * 1e3:>12.2f}{t_hop / te:>14.0f}")
+    label = "exact, compiled kernel"
+    print(f"{label:<28}{tf * 1e3:>12.2f}{t_hop / tf:>14.0f}   error {err_fast:.2e} m")
     print(f"{'solve_ivp DOP853 + events':<28}{tref * 1e3:>12.2f}{t_hop / tref:>14.1f}")
     print(f"speed-up {tref / te:.1f}x; final positions differ by {err:.2e} m")
     try:
@@ -148,11 +171,60 @@ def main():
             figures[f"{tag}_wall_ms_median"] = round(tm * 1e3, 3)
             figures[f"{tag}_realtime_factor"] = round(t_hop / tm, 1)
             figures[f"{tag}_position_error_m"] = e_mj
-            # The goal: faster than MuJoCo while at least 100x more accurate.
-            figures[f"exact_faster_at_100x_accuracy_vs_{tag}"] = te < tm and 100 * err <= e_mj
+            # Faster than MuJoCo while at least 100x more accurate (the kernel, as the node runs).
+            figures[f"exact_faster_at_100x_accuracy_vs_{tag}"] = tf < tm and 100 * err_fast <= e_mj
             label = f"MuJoCo, dt {dt:g} s"
             print(f"{label:<28}{tm * 1e3:>12.2f}{t_hop / tm:>14.1f}   error {e_mj:.2e} m")
+    batch(model, forces, t_hop, a, figures)
     print(json.dumps(figures))
+
+
+def batch(model, forces, t_hop, a, figures):
+    """N robots, each its own parameter set (stiffnesses, dampings, masses within 10 %), one hop
+    of the same held forces from the 0.3 m apex; simulated seconds per wall second (median of
+    the repeats), and the robots checked against the Python path one by one (a sample)."""
+    rng = np.random.default_rng(0)
+    base = model.params
+    names = ("k_p", "k_s", "c_b", "c_p", "c_s", "m_body", "m_mover", "m_foot")
+    models = [
+        HopperModel(base.replace(**{k: getattr(base, k) * rng.uniform(0.9, 1.1) for k in names}))
+        for _ in range(a.batch)
+    ]
+    x0s = [apex_state(m, 0.3) for m in models]
+    t0 = time.perf_counter()
+    tbs = stacked_tables(models, PERIOD)
+    t_tables = time.perf_counter() - t0
+    run_stacked(tbs, x0s[:2], forces, PERIOD, 1)  # compile outside the timing
+    times, out = [], None
+    for _ in range(max(3, a.repeats // 2)):
+        t0 = time.perf_counter()
+        out = run_stacked(tbs, x0s, forces, PERIOD, max_apex=1)
+        times.append(time.perf_counter() - t0)
+    tb = statistics.median(times)
+    x, t, _d, _h, _apex, status = out
+    sim_s = float(t.sum())
+    worst = 0.0
+    for i in rng.choice(a.batch, 5, replace=False):
+        ref = HybridSimulator(models[i], x0s[i]).run(
+            ZeroOrderHold(forces, PERIOD), len(forces) * PERIOD, max_apex=1
+        )
+        worst = max(worst, float(np.abs(ref.x[-1] - x[i]).max()))
+    figures.update(
+        {
+            "batch_robots": a.batch,
+            "batch_wall_s_median": round(tb, 4),
+            "batch_simulated_s_per_wall_s": round(sim_s / tb, 1),
+            "batch_tables_s": round(t_tables, 2),
+            "batch_all_ok": bool((status == 0).all()),
+            "batch_vs_python_path_m": worst,
+            "batch_mean_hop_s": round(sim_s / a.batch, 4),
+        }
+    )
+    print(
+        f"batch: {a.batch} robots, one hop each: {tb * 1e3:.1f} ms -> "
+        f"{sim_s / tb:.0f} simulated s per wall s (tables {t_tables:.2f} s once); "
+        f"5 robots against the Python path: {worst:.1e} m"
+    )
 
 
 if __name__ == "__main__":

@@ -75,3 +75,30 @@ def test_robustness_study_small_population(ros_env, tmp_path):
     report = (out / "report.md").read_text()
     assert "24 | " in report and "keep hopping" in report
     assert (out / "robustness.png").stat().st_size > 10_000
+
+
+def test_calibration_small_fit_improves_on_the_shipped_set_and_resumes(ros_env, tmp_path):
+    """Two fitted quantities at one clearance: the shipped set, a Sobol pair, one
+    Levenberg-Marquardt step (its Jacobian and three trials), all on 2 workers; the best is no
+    worse than the shipped set, and a rerun computes nothing."""
+    import json
+
+    cfg = tmp_path / "cal.yaml"
+    cfg.write_text(
+        "settings:\n  samples: 2\n  iterations: 1\n  fit: [k_p, c_p]\n"
+        "  clearances: [0.3]\n  eigen: false\n"
+    )
+    out = tmp_path / "calibrate"
+    cmd = [str(STUDY), "calibrate", "--config", str(cfg), "--out", str(out), "--workers", "2"]
+    r = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    a = json.loads((out / "answer.json").read_text())
+    assert a["candidates"] == 8, a
+    assert a["best_cost"] <= a["shipped_cost"] and set(a["best_theta"]) == {"k_p", "c_p"}
+    assert len(a["residuals"]) == 6 and a["eigenvalues_within_0_15"] is None
+    report = (out / "report.md").read_text()
+    assert "| k_p [N/m] |" in report and "double 0.3 m" in report
+    assert (out / "calibration_residuals.png").stat().st_size > 10_000
+    again = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "0 to run" in again.stdout, again.stdout
+    assert json.loads((out / "answer.json").read_text())["best_cost"] == a["best_cost"]

@@ -219,11 +219,12 @@ def figures(rows: list[dict], out) -> list[str]:
         lam = per["lambda"][per["hopping"] & np.isfinite(per["lambda"])]
         axes[2].hist(lam, bins=np.linspace(0, 2, 41), histtype="step", label=labels[i])
     axes[0].set(xlabel="actuation delay [periods]", ylabel="fraction hopping 50 hops",
-                xticks=range(4), ylim=(0, 1.05))  # fmt: skip
+                xticks=range(4), ylim=(0, 1.35))  # fmt: skip
     axes[1].set(xlabel="steady apex error [mm] (hopping samples)", ylabel="samples")
     axes[2].set(xlabel="|λ| estimated from the run", ylabel="samples")
     axes[2].axvline(1.0, color="k", lw=0.8)
-    for ax in axes:
+    axes[0].legend(fontsize=8, loc="upper center", ncol=2)
+    for ax in axes[1:]:
         ax.legend(fontsize=8)
     fig.tight_layout()
     name = "robustness.png"
@@ -247,7 +248,7 @@ def report(rows: list[dict], out, figs: list[str]) -> str:
         *[f"![{f}]({f})" for f in figs],
         "",
         "| robot, control | samples | keep hopping | by delay 0/1/2/3 | steady apex error "
-        "median (p90 of |error|) [mm] | apex spread median [mm] | |λ| median |",
+        "median (p90 of its size) [mm] | apex spread median [mm] | λ modulus median |",
         "|---|---|---|---|---|---|---|",
     ]
     for case, v in a.items():

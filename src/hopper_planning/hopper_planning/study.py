@@ -3,6 +3,8 @@
     study design --out out/design                       # the default grid, 2 local workers
     study design --config my_grid.yaml --out DIR --workers 4
     study design --out DIR --scheduler tcp://10.0.0.5:8786   # a running Dask cluster
+    study robustness --out out/robustness               # the Monte Carlo, 10^4 robots
+    study calibrate --out out/calibrate                 # the fit to the paper's Table I
 
 The study expands its grid into tasks, runs them on a ``dask.distributed`` cluster (a
 ``LocalCluster`` of worker processes unless ``--scheduler`` names one), shows progress (a bar on
@@ -10,7 +12,9 @@ a terminal, a line per task otherwise), keeps each finished task in ``DIR/tasks/
 of its content (run it again: only what is missing runs), and writes ``DIR/results.csv``, the
 figures and ``DIR/report.md``. A failing task records its error; the study goes on.
 
-``--config``: YAML ``{grid: {ratio: [...], clearance: [...]}}`` (k_p/k_s, foot clearance [m]).
+``--config``: YAML with the study's ``grid`` (design: ``ratio``, ``clearance`` [m];
+robustness: ``robot``, ``control``, ``chunk``, ``samples``) or, for the calibration, its
+``settings`` (``samples``, ``iterations``, ``fit``, ``clearances``, ``eigen``, ``seed``).
 """
 
 from __future__ import annotations
@@ -22,27 +26,34 @@ from pathlib import Path
 
 import yaml
 
-from . import design_study, robustness_study
+from . import calibrate_study, design_study, robustness_study
 from .study_runner import expand_grid, run_tasks, write_table
 
-STUDIES = {"design": design_study, "robustness": robustness_study}
+STUDIES = {
+    "design": design_study,
+    "robustness": robustness_study,
+    "calibrate": calibrate_study,
+}
 
 
 def load_config(path: Path | None, study) -> dict:
-    cfg = {"grid": dict(study.DEFAULT_GRID)}
+    """The study's grid (a grid study) or settings (a driven one), updated from the file."""
+    key = "settings" if hasattr(study, "drive") else "grid"
+    default = study.DEFAULT_SETTINGS if key == "settings" else study.DEFAULT_GRID
+    cfg = {key: dict(default)}
     if path is None:
         return cfg
     try:
         data = yaml.safe_load(Path(path).read_text()) or {}
     except (OSError, yaml.YAMLError) as e:
         raise SystemExit(f"study: cannot read --config {path}: {e}") from None
-    if not isinstance(data, dict) or set(data) - {"grid"}:
-        raise SystemExit(f"study: --config {path}: expected a mapping with 'grid'")
-    grid = data.get("grid", {})
-    unknown = set(grid) - set(study.DEFAULT_GRID)
+    if not isinstance(data, dict) or set(data) - {key}:
+        raise SystemExit(f"study: --config {path}: expected a mapping with '{key}'")
+    given = data.get(key, {})
+    unknown = set(given) - set(default)
     if unknown:
-        raise SystemExit(f"study: grid names {sorted(unknown)} unknown; known {list(cfg['grid'])}")
-    cfg["grid"].update(grid)
+        raise SystemExit(f"study: {key} names {sorted(unknown)} unknown; known {list(default)}")
+    cfg[key].update(given)
     return cfg
 
 
@@ -56,18 +67,21 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     study = STUDIES[a.kind]
     cfg = load_config(a.config, study)
-    try:
-        tasks = expand_grid(cfg["grid"])
-    except ValueError as e:
-        raise SystemExit(f"study: {e}") from None
     a.out.mkdir(parents=True, exist_ok=True)
 
     def log(msg):
         print(msg, flush=True)
 
-    rows = run_tasks(
-        a.kind, study.VERSION, tasks, study.run_point, a.out, a.scheduler, a.workers, log
-    )
+    if "settings" in cfg:
+        rows = study.drive(cfg["settings"], a.out, a.scheduler, a.workers, log)
+    else:
+        try:
+            tasks = expand_grid(cfg["grid"])
+        except ValueError as e:
+            raise SystemExit(f"study: {e}") from None
+        rows = run_tasks(
+            a.kind, study.VERSION, tasks, study.run_point, a.out, a.scheduler, a.workers, log
+        )
     write_table(rows, a.out / "results.csv")
     figs = study.figures(rows, a.out)
     (a.out / "report.md").write_text(study.report(rows, a.out, figs))
