@@ -259,6 +259,24 @@ def answer(rows: list[dict]) -> dict:
     }
 
 
+def sensitivity(rows: list[dict]):
+    """``(fitted names, S)``: S[i, j] the change of residual i for the step of fitted quantity j
+    in the last Jacobian of the refinement (None without one)."""
+    best = _best(rows)
+    jac = [r for r in rows if r.get("ok") and str(r.get("stage", "")).startswith("jacobian")]
+    if best is None or not jac:
+        return None
+    last = max(r["stage"] for r in jac)
+    js = [r for r in jac if r["stage"] == last]
+    first = next(i for i, r in enumerate(rows) if r.get("stage") == last)
+    base = _best(rows[:first]) or best  # the point the last Jacobian was taken at
+    keys = list(best["theta"])
+    fitted = [keys[int(np.argmax(np.abs(np.subtract(r["z"], base["z"]))))] for r in js]
+    names = list(best["residuals"])
+    S = np.array([[r["residuals"][n] - base["residuals"][n] for r in js] for n in names])
+    return fitted, S
+
+
 def figures(rows: list[dict], out) -> list[str]:
     import matplotlib
 
@@ -283,22 +301,17 @@ def figures(rows: list[dict], out) -> list[str]:
     ax.set_xlabel("residual: (ours - paper) / paper; eigenvalues (ours - paper) / 1.5")
     ax.legend(fontsize=8)
     ax.set_title("residual map (goal: inside the dashed lines)")
-    # sensitivity: how far each fitted quantity moves each residual (over the Jacobian rows)
-    jac = [r for r in rows if r.get("ok") and str(r.get("stage", "")).startswith("jacobian")]
+    # sensitivity: how far each fitted quantity moves each residual (the last Jacobian)
+    sens = sensitivity(rows)
     ax = axes[1]
-    if jac:
-        last = max(r["stage"] for r in jac)
-        js = [r for r in jac if r["stage"] == last]
-        base = _best([r for r in rows if r.get("ok") and r["stage"] != last]) or best
-        keys = list(best["theta"])
-        fitted = [keys[int(np.argmax(np.abs(np.subtract(r["z"], base["z"]))))] for r in js]
-        S = np.array([[r["residuals"][n] - base["residuals"][n] for r in js] for n in names])
-        im = ax.imshow(S, aspect="auto", cmap="coolwarm", vmin=-np.abs(S).max(),
-                       vmax=np.abs(S).max())  # fmt: skip
-        ax.set_xticks(range(len(js)), fitted, rotation=90, fontsize=7)
+    if sens is not None:
+        fitted, S = sens
+        # on the scale of the goal (0.1): what a small step can buy, larger changes saturate
+        im = ax.imshow(S, aspect="auto", cmap="coolwarm", vmin=-0.1, vmax=0.1)
+        ax.set_xticks(range(len(fitted)), fitted, rotation=90, fontsize=7)
         ax.set_yticks(y, names, fontsize=7)
-        ax.set_title("change of each residual for a 3 % step of each fitted quantity")
-        fig.colorbar(im, ax=ax)
+        ax.set_title("change of each residual for a step of 3 % of each fitted range")
+        fig.colorbar(im, ax=ax, extend="both")
     else:
         ax.axis("off")
     fig.tight_layout()
@@ -348,6 +361,23 @@ def report(rows: list[dict], out, figs: list[str]) -> str:
         lines += ["", "| case | max abs(λ) ours | paper |", "|---|---|---|"]
         for c, v in best["eigenvalues"].items():
             lines.append(f"| {c} | {v:.3f} | {PAPER_EIG[c]} |")
+    sens = sensitivity(rows)
+    if sens is not None:
+        fitted, S = sens
+        names = list(best["residuals"])
+        out_of = [(i, n) for i, n in enumerate(names) if abs(best["residuals"][n]) > 0.1]
+        if out_of:
+            lines += ["", "Residuals beyond 0.1 at the best candidate, and the most that a step "
+                      "of 3 % of its range of any one fitted quantity moves each. Where that is "
+                      "small against the residual, closing it takes a large change of that "
+                      "quantity, which the other residuals pay for: the least-squares balance, "
+                      "not a bound, stops the fit there.", ""]  # fmt: skip
+            for i, n in out_of:
+                j = int(np.argmax(np.abs(S[i])))
+                lines.append(
+                    f"- {n}: {best['residuals'][n]:+.3f}; largest step effect "
+                    f"{S[i, j]:+.3f} ({fitted[j]})"
+                )
     worst = sorted(best["residuals"].items(), key=lambda kv: -abs(kv[1]))[:5]
     lines += ["", "Largest residuals of the best candidate: "
               + ", ".join(f"{k} {v:+.3f}" for k, v in worst) + "."]  # fmt: skip
