@@ -51,7 +51,8 @@ from hopper_hardware.wire import (
     load_key,
     seq_newer,
 )
-from hopper_sim.hybrid import HybridSimulator, apex_state
+from hopper_sim.fast import FastSimulator
+from hopper_sim.hybrid import apex_state
 from hopper_sim.sensors import SensorConfig, SensorModel
 
 
@@ -89,7 +90,7 @@ class Board:
         self.link = BoardLink(key)  # the session, its key and the commands' replay window
         self.model = HopperModel(params)
         self.cal = Calibration.from_params(params)
-        self.sim = HybridSimulator(self.model, apex_state(self.model, clearance))
+        self.sim = FastSimulator(self.model, apex_state(self.model, clearance))
         self.period = period
         self.watchdog = watchdog
         # The encoders: the simulator's sensor model (noise); the counts quantize.
