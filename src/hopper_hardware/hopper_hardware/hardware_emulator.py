@@ -91,6 +91,7 @@ class Board:
         self.model = HopperModel(params)
         self.cal = Calibration.from_params(params)
         self.sim = FastSimulator(self.model, apex_state(self.model, clearance))
+        self.sim.prepare(period)  # no kernel load in the first period
         self.period = period
         self.watchdog = watchdog
         # The encoders: the simulator's sensor model (noise); the counts quantize.

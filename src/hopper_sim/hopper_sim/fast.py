@@ -203,6 +203,17 @@ class FastSimulator(HybridSimulator):
             tb = self._tables[period] = (tb, kernel.hot_table(tb))
         return tb
 
+    def prepare(self, period: float) -> None:
+        """Build the tables of ``period`` [s] and load the compiled kernel now (from numba's
+        cache, about 0.15 s once per process), on a scratch copy of the state: a real-time
+        loop must not pay it at its first period."""
+        tb, hot = self.tables_for(period)
+        kernel.advance(
+            tb, hot, 0, 0.0, period, self._Xa.copy(), self._fs.copy(), self._ist.copy(),
+            self._rt.copy(), self._rc.copy(), self._ev_f.copy(), self._ev_i.copy(), _NO_REC,
+            False, self._work.copy(), -1,
+        )  # fmt: skip
+
     # -- stepping ---------------------------------------------------------------------------
     def advance(self, u: float, period: float, record: bool = True) -> list[Event]:
         n_ev = len(self.events)

@@ -101,6 +101,7 @@ class SimulatorCore:
         hops = self.sim.hops if hasattr(self, "sim") else 0
         x0 = apex_state(self.model, clearance)
         self.sim = FastSimulator(self.model, x0, t0=self.t)
+        self.sim.prepare(self.cfg.period)  # no kernel load in the first period
         self.sim.hops = hops
         self.sim.max_events = 100  # memory stays flat over any number of hops
         self.force = 0.0  # [N] applied
