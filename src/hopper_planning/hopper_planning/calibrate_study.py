@@ -300,13 +300,13 @@ def figures(rows: list[dict], out) -> list[str]:
     ax.invert_yaxis()
     ax.set_xlabel("residual: (ours - paper) / paper; eigenvalues (ours - paper) / 1.5")
     ax.legend(fontsize=8)
-    ax.set_title("residual map (goal: inside the dashed lines)")
+    ax.set_title("residual map (within 10 % or 0.15: inside the dashed lines)")
     # sensitivity: how far each fitted quantity moves each residual (the last Jacobian)
     sens = sensitivity(rows)
     ax = axes[1]
     if sens is not None:
         fitted, S = sens
-        # on the scale of the goal (0.1): what a small step can buy, larger changes saturate
+        # on the scale of the tolerance (0.1): what a small step can buy; larger ones saturate
         im = ax.imshow(S, aspect="auto", cmap="coolwarm", vmin=-0.1, vmax=0.1)
         ax.set_xticks(range(len(fitted)), fitted, rotation=90, fontsize=7)
         ax.set_yticks(y, names, fontsize=7)
