@@ -27,6 +27,7 @@ from numba import njit, prange
 from hopper_control import controller as _law
 from hopper_control import estimator as _est
 from hopper_control.trajectory_file import TrajectoryFile
+from hopper_description.actuator import ActuatorLimits
 from hopper_description.model import HopperModel
 from hopper_sim import kernel
 from hopper_sim.fast import stacked_tables
@@ -184,12 +185,14 @@ def run_loops(
         raise ValueError("delays: 0 to 3 periods")
     seeds = np.arange(N, dtype=np.int64) if seeds is None else np.asarray(seeds, np.int64)
     x = np.broadcast_to(np.asarray(traj.apex_state if x0 is None else x0, float), (N, 6)).copy()
-    tr = _law.PlaybackController(traj, _Unlimited())
+    # the law's profile arguments as the controller itself gathers them (step, profiles,
+    # duration, hold, end of the actuated part), and whether the mover is locked at touchdown
+    ctrl = _law.PlaybackController(traj, ActuatorLimits(models[0].params, thermal=False))
+    step, u, y_ref, yd_ref, duration, hold, actuated_end = ctrl._profile[:7]
     prof = (
-        float(traj.step), np.ascontiguousarray(traj.u, float),
-        np.ascontiguousarray(traj.y_ref, float), np.ascontiguousarray(traj.yd_ref, float),
-        float(traj.duration), float(traj.hold_force), float(tr.actuated_end),
-        float(traj.tau_apex), bool(tr.locked_before_touchdown),
+        float(step), np.ascontiguousarray(u, float), np.ascontiguousarray(y_ref, float),
+        np.ascontiguousarray(yd_ref, float), float(duration), float(hold), float(actuated_end),
+        float(traj.tau_apex), bool(ctrl.locked_before_touchdown),
     )  # fmt: skip
     f_peak = float(models[0].params.f_peak)
     std = _law.ControllerConfig().standing_restart
@@ -206,10 +209,3 @@ def run_loops(
     status = np.zeros(N, np.int64)
     _run(tbs, hots, prof, cfg, rows, x, np.asarray(noise, float), d, seeds, hops, apex, status)
     return apex, status
-
-
-class _Unlimited:
-    """Stands in for the actuator limits where only the controller's profile facts are read."""
-
-    def limited(self, f):
-        return f

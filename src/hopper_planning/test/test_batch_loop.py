@@ -9,6 +9,7 @@ import pytest
 
 from hopper_control import controller as law
 from hopper_control import estimator as est
+from hopper_description.actuator import ActuatorLimits
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
 from hopper_planning import batch_loop, robustness_study
@@ -26,8 +27,8 @@ def trajs():
 
 
 def test_the_compiled_law_is_the_controllers(trajs):
-    _model, tf = trajs["double"]
-    ctrl = law.PlaybackController(tf, batch_loop._Unlimited())
+    model, tf = trajs["double"]
+    ctrl = law.PlaybackController(tf, ActuatorLimits(model.params, thermal=False))
     prof = ctrl._profile
     rng = np.random.default_rng(0)
     for _ in range(300):

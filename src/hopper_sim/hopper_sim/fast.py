@@ -331,16 +331,10 @@ def run_stacked(tbs, x0s, forces, period, max_apex=-1, blocks=2):
     ist[:, 3] = -1
     for n, x0 in enumerate(x0s):
         X[n, :6], X[n, 8] = x0, 1.0
-        ist[n, 0] = int(_initial_domain(tb, n, X[n]))
+        ist[n, 0] = kernel._consistent_domain(tb, n, X[n], 1e-9)  # no impact pending
     apex_z = np.full((N, max(max_apex, 1)), math.nan)
     status = kernel.run_batch(tb, hot, Ft, period, X, fs, ist, max_apex, apex_z, blocks)
     return X[:, :6].copy(), fs[:, 0].copy(), ist[:, 0].copy(), ist[:, 1].copy(), apex_z, status
-
-
-def _initial_domain(tb, n, X):
-    """The consistent domain of a start state whose contacts are closed or open (no impact
-    pending), from the model's rows."""
-    return kernel._consistent_domain(tb, n, X, 1e-9)
 
 
 __all__ = ["FastSimulator", "run_stacked", "simulate_batch", "stacked_tables", "tables"]
@@ -359,6 +353,8 @@ def warm() -> None:
     sim.run(ZeroOrderHold(np.zeros(300), 1e-3), 0.3)
     for record in (False, True):
         sim.advance(0.0, 1e-3, record=record)
+    # the Python path's event location uses the kernel's scalar primitives
+    HybridSimulator(model, x0).run(ZeroOrderHold(np.full(300, -40.0), 1e-3), 0.3)
     simulate_batch([model, model], [x0, x0], np.zeros(200), 1e-3, max_apex=1)
 
 

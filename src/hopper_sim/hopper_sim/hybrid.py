@@ -42,10 +42,12 @@ from hopper_description.model import (
     domain_of,
 )
 
+from . import kernel
+
 NX = 9  # augmented state size
 IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
 CHUNK = 64  # grid steps propagated at once
-TAYLOR_TERMS = 20
+TAYLOR_TERMS = kernel.NTAY
 CACHE_LENGTHS = 16  # step lengths whose exponential tables a flow keeps
 MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
 
@@ -245,30 +247,11 @@ class _Flow:
         return np.tensordot(tau ** np.arange(TAYLOR_TERMS), self.T, 1) @ X
 
 
+# The scalar primitives of event location are the compiled kernel's (one piece for both paths).
 def _root(coef: np.ndarray, lo: float, hi: float) -> float:
-    """Root of the polynomial sum coef[m] tau^m in [lo, hi] with p(lo) > 0 >= p(hi).
-
-    Newton's method safeguarded by bisection; value and slope by one Horner pass over Python
-    floats (a few microseconds for the 20 terms).
-    """
-    c = coef.tolist()[::-1]
-    tau = hi
-    for _ in range(60):
-        f, df = c[0], 0.0
-        for ci in c[1:]:
-            df = df * tau + f
-            f = f * tau + ci
-        if f > 0:
-            lo = tau
-        else:
-            hi = tau
-        tau_n = tau - f / df if df != 0 else 0.5 * (lo + hi)
-        if not lo < tau_n < hi:
-            tau_n = 0.5 * (lo + hi)
-        if abs(tau_n - tau) < 1e-15 or hi - lo < 1e-15:
-            return tau_n
-        tau = tau_n
-    return tau
+    """Root of the polynomial sum coef[m] tau^m in [lo, hi] with p(lo) > 0 >= p(hi):
+    Newton's method safeguarded by bisection (:func:`hopper_sim.kernel._root`)."""
+    return kernel._root(coef, 0, lo, hi)
 
 
 def _contact(kind: str | None) -> str | None:
@@ -277,47 +260,18 @@ def _contact(kind: str | None) -> str | None:
 
 
 def _reentry(coef: np.ndarray, h: float, zero: float) -> float | None:
-    """For a guard that starts at zero: 0.0 if it goes negative at once (its first Taylor
-    term above ``zero`` over the step is negative: a contact force that turns tensile from
-    rest, by its second derivative or a later one), else the first time in (0, h] at which it
-    returns to zero after turning positive; None if it stays positive.
-
-    ``coef``: the guard's Taylor coefficients in time. The leading zero terms are divided
-    out, so the root at the start is not found again."""
-    scale = np.abs(coef) * h ** np.arange(len(coef))
-    big = np.flatnonzero(scale[1:] > zero) + 1
-    if not len(big):
-        return None
-    if coef[big[0]] < 0:
-        return 0.0
-    j = int(big[0])
-    ts = np.linspace(0.0, h, 33)[1:]
-    vals = np.polyval(coef[::-1], ts)
-    neg = np.flatnonzero(vals <= 0.0)
-    if not len(neg):
-        return None
-    i = int(neg[0])
-    lo = ts[i - 1] if i > 0 else 0.0
-    return _root(coef[j:], lo, ts[i])
+    """For a guard that starts at zero (``coef``: its Taylor coefficients in time): 0.0 if it
+    goes negative at once, else the first time in (0, h] at which it returns to zero after
+    turning positive; None if it stays positive (:func:`hopper_sim.kernel._reentry`)."""
+    tau = kernel._reentry(coef, h, zero)
+    return None if tau < 0 else tau
 
 
 def _hermite_dip(g0, g1, d0, d1, h):
     """Steps whose cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
-    # p(s) = a s^3 + b s^2 + c s + g0 on s in [0, 1] (time s*h)
-    c = d0 * h
-    b = 3 * (g1 - g0) - 2 * d0 * h - d1 * h
-    a = 2 * (g0 - g1) + d0 * h + d1 * h
-    disc = b * b - 3 * a * c
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        s1 = np.where(a != 0, (-b + sq) / (3 * a), -c / (2 * b))
-        s2 = np.where(a != 0, (-b - sq) / (3 * a), -c / (2 * b))
-    dip = np.zeros(g0.shape, bool)
-    for s in (s1, s2):
-        inside = (disc >= 0) & (s > 0) & (s < 1)
-        val = ((a * s + b) * s + c) * s + g0
-        dip |= inside & (val <= 0)
-    return dip
+    return np.array(
+        [kernel._hermite_dip(*v, h) for v in zip(g0, g1, d0, d1, strict=True)], dtype=bool
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -616,13 +570,10 @@ class HybridSimulator:
                 tau = 0.0
             elif Ge[k_ev, g_idx] <= 0:
                 tau = _root(coef, 0.0, h)
-            else:  # grazing dip: bracket at the interpolant's minimum, confirm exactly
-                ts = np.linspace(0.0, h, 33)
-                vals = np.polyval(coef[::-1], ts)
-                neg = np.flatnonzero(vals <= 0)
-                if not len(neg):
+            else:  # grazing dip: bracket on a fine grid, confirm exactly
+                tau = kernel._scan_root(coef, 0, h)
+                if tau < 0:
                     continue
-                tau = _root(coef, ts[neg[0] - 1], ts[neg[0]])
             if best_tau is None or tau < best_tau:
                 best_tau, best_g = tau, int(g_idx)
         if best_tau is None:  # false alarm of the interpolant: accept the step
