@@ -18,8 +18,13 @@ Prints a table, then one JSON line.
 
 import argparse
 import json
+import os
 import statistics
 import time
+
+# BLAS worker threads spin for a while after the tables' matrix exponentials and would take a
+# core from the batch's threads: one BLAS thread for this benchmark.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 

@@ -311,29 +311,31 @@ def stacked_tables(models, period: float) -> tuple:
     """Tables of many parameter sets, stacked along a leading robot axis, and their hot
     table (the last field)."""
     per = [tables(m, period) for m in models]
-    tbs = tuple(np.ascontiguousarray(np.stack([p[f] for p in per])) for f in range(23))
+    tbs = tuple(np.ascontiguousarray(np.stack([p[f] for p in per])) for f in range(kernel.N_FIELDS))
     return (*tbs, kernel.hot_table(tbs))
 
 
 def run_stacked(tbs, x0s, forces, period, max_apex=-1, blocks=2):
-    """:func:`simulate_batch` on tables from :func:`stacked_tables`."""
+    """:func:`simulate_batch` on tables from :func:`stacked_tables` (the first ``len(x0s)``
+    robots of them)."""
     *tb, hot = tbs
     tb = tuple(tb)
-    N = hot.shape[0]
+    x0s = np.asarray(x0s, float).reshape(-1, 6)
+    N = len(x0s)  # the first N robots of the tables
+    if N > hot.shape[0]:
+        raise ValueError(f"x0s: {N} states for {hot.shape[0]} robots' tables")
     F = np.asarray(forces, float)
     if F.ndim == 1:
         F = np.broadcast_to(F, (N, len(F)))
-    Ft = np.ascontiguousarray(F.T)
+    F = np.ascontiguousarray(F)
     X = np.zeros((N, NX))
     fs = np.zeros((N, 3))
     fs[:, 1] = math.nan
-    ist = np.zeros((N, 7), np.int64)
+    ist = np.zeros((N, 7), np.int64)  # domain 0: the kernel finds the consistent one
     ist[:, 3] = -1
-    for n, x0 in enumerate(x0s):
-        X[n, :6], X[n, 8] = x0, 1.0
-        ist[n, 0] = kernel._consistent_domain(tb, n, X[n], 1e-9)  # no impact pending
+    X[:, :6], X[:, 8] = x0s, 1.0
     apex_z = np.full((N, max(max_apex, 1)), math.nan)
-    status = kernel.run_batch(tb, hot, Ft, period, X, fs, ist, max_apex, apex_z, blocks)
+    status = kernel.run_batch(tb, hot, F, period, X, fs, ist, max_apex, apex_z, blocks)
     return X[:, :6].copy(), fs[:, 0].copy(), ist[:, 0].copy(), ist[:, 1].copy(), apex_z, status
 
 

@@ -59,54 +59,63 @@ OK, FULL, STALL = 0, 2, 3
     DELTA,  # (6, 3, 3) plastic reset map of each domain
     MASS,  # (3, 3) mass matrix (kinetic energy)
 ) = range(23)
+N_FIELDS = 23
 
 
 @njit(cache=True, inline="always")
-def _dot(row, X):
+def _dot4(A, n, d, g, X):
+    """Row g of domain d of robot n of a stacked (robots, 6, rows, NX) table, times X.
+    Indexing in place, not through a view: a view of a table every robot shares would count
+    a reference on it, an atomic operation the threads of a batch contend for."""
     s = 0.0
     for j in range(NX):
-        s += row[j] * X[j]
+        s += A[n, d, g, j] * X[j]
     return s
 
 
 @njit(cache=True, inline="always")
-def _matvec(A, X, out):
-    for i in range(NX):
+def _matvec(A, n, d, X, out):
+    """The (robots, 6, NX, NX) table's matrix of robot n, domain d, times X: the rows of
+    q and q'; u, du/dt and 1 move as their own equations say (du/dt constant)."""
+    for i in range(6):
         s = 0.0
         for j in range(NX):
-            s += A[i, j] * X[j]
+            s += A[n, d, i, j] * X[j]
         out[i] = s
+    out[IU], out[IS], out[8] = X[IU] + A[n, d, IU, IS] * X[IS], X[IS], X[8]
 
 
 @njit(cache=True)
-def _state_at(tay, X, tau, out):
-    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X."""
-    for i in range(NX):
-        out[i] = 0.0
+def _state_at(tay, n, d, X, tau, out):
+    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X (``tay``: the
+    stacked Taylor matrices); u, du/dt and 1 as their own equations say."""
+    # six independent sums (not one dot product after another): the adds do not wait on
+    # each other
+    o0 = o1 = o2 = o3 = o4 = o5 = 0.0
     p = 1.0
     for m in range(NTAY):
-        Tm = tay[m]
-        for i in range(NX):
-            s = 0.0
-            for j in range(NX):
-                s += Tm[i, j] * X[j]
-            out[i] += p * s
+        for j in range(NX):
+            x = p * X[j]
+            o0 += tay[n, d, m, 0, j] * x
+            o1 += tay[n, d, m, 1, j] * x
+            o2 += tay[n, d, m, 2, j] * x
+            o3 += tay[n, d, m, 3, j] * x
+            o4 += tay[n, d, m, 4, j] * x
+            o5 += tay[n, d, m, 5, j] * x
         p *= tau
+    out[0], out[1], out[2], out[3], out[4], out[5] = o0, o1, o2, o3, o4, o5
+    out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
 
 
 @njit(cache=True)
-def _coef(grt, X, out):
+def _coef(grt, n, d, g, X, out):
+    """Taylor coefficients of guard g of domain d of robot n at X."""
     for m in range(NTAY):
-        out[m] = _dot(grt[m], X)
-
-
-@njit(cache=True)
-def _poly(c, n0, tau):
-    """sum_{m >= n0} c[m] tau^(m - n0)."""
-    f = 0.0
-    for m in range(NTAY - 1, n0 - 1, -1):
-        f = f * tau + c[m]
-    return f
+        out[m] = 0.0
+    for j in range(NX):  # the coefficients accumulate side by side
+        x = X[j]
+        for m in range(NTAY):
+            out[m] += grt[n, d, g, m, j] * x
 
 
 @njit(cache=True)
@@ -133,15 +142,36 @@ def _root(c, n0, lo, hi):
 
 
 @njit(cache=True)
+def _first_nonpositive(c, n0, h):
+    """The first of the 32 points h i / 32 (i = 1..32) where the polynomial c[n0:] is <= 0
+    (0 if none). Four points at a time: four Horner chains side by side."""
+    for i in range(1, 33, 4):
+        t0, t1, t2, t3 = h * i / 32.0, h * (i + 1) / 32.0, h * (i + 2) / 32.0, h * (i + 3) / 32.0
+        f0 = f1 = f2 = f3 = 0.0
+        for m in range(NTAY - 1, n0 - 1, -1):
+            cm = c[m]
+            f0 = f0 * t0 + cm
+            f1 = f1 * t1 + cm
+            f2 = f2 * t2 + cm
+            f3 = f3 * t3 + cm
+        if f0 <= 0.0:
+            return i
+        if f1 <= 0.0:
+            return i + 1
+        if f2 <= 0.0:
+            return i + 2
+        if f3 <= 0.0:
+            return i + 3
+    return 0
+
+
+@njit(cache=True)
 def _scan_root(c, n0, h):
     """First root after a sign change on 32 points of (0, h] (-1 if none)."""
-    prev = 0.0
-    for i in range(1, 33):
-        ts = h * i / 32.0
-        if _poly(c, n0, ts) <= 0.0:
-            return _root(c, n0, prev, ts)
-        prev = ts
-    return -1.0
+    i = _first_nonpositive(c, n0, h)
+    if i == 0:
+        return -1.0
+    return _root(c, n0, h * (i - 1) / 32.0, h * i / 32.0)
 
 
 @njit(cache=True)
@@ -159,13 +189,10 @@ def _reentry(c, h, zero):
         return -1.0
     if c[j] < 0:
         return 0.0
-    prev = 0.0
-    for i in range(1, 33):
-        ts = h * i / 32.0
-        if _poly(c, 0, ts) <= 0.0:
-            return _root(c, j, prev, ts)
-        prev = ts
-    return -1.0
+    i = _first_nonpositive(c, 0, h)
+    if i == 0:
+        return -1.0
+    return _root(c, j, h * (i - 1) / 32.0, h * i / 32.0)
 
 
 @njit(cache=True)
@@ -200,49 +227,39 @@ def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
     accelerate apart."""
-    gaps = np.empty(3)
-    rates = np.empty(3)
-    for c in range(3):
-        gaps[c] = tb[CROW][n, c, 0] * X[0] + tb[CROW][n, c, 1] * X[1] + tb[CROW][n, c, 2] * X[2]
-        gaps[c] += tb[COFF][n, c]
-        rates[c] = tb[CROW][n, c, 0] * X[3] + tb[CROW][n, c, 1] * X[4] + tb[CROW][n, c, 2] * X[5]
-    cand = np.empty(3, np.int64)
-    nc = 0
-    for c in (1, 2, 0):  # stop, bottom, ground: the model's order
-        if gaps[c] <= tol and rates[c] <= tol:
-            cand[nc] = c
+    cr, co = tb[CROW], tb[COFF]
+    nc, cand = 0, 0  # the candidates, 2 bits each, in the model's order
+    for c in (1, 2, 0):  # stop, bottom, ground
+        gap = cr[n, c, 0] * X[0] + cr[n, c, 1] * X[1] + cr[n, c, 2] * X[2] + co[n, c]
+        rate = cr[n, c, 0] * X[3] + cr[n, c, 1] * X[4] + cr[n, c, 2] * X[5]
+        if gap <= tol and rate <= tol:
+            cand |= c << (2 * nc)
             nc += 1
-    subsets = np.empty(8, np.int64)
-    ns = 1
-    subsets[0] = 0
-    for i in range(nc):
-        for s in range(ns):
-            subsets[ns + s] = subsets[s] | (1 << cand[i])
-        ns *= 2
     for size in range(nc, -1, -1):  # larger first, generation order within a size
-        for s in range(ns):
-            mask = subsets[s]
-            if (mask & 6) == 6:
-                continue
-            cnt = (mask & 1) + ((mask >> 1) & 1) + ((mask >> 2) & 1)
-            if cnt != size:
+        for s in range(1 << nc):  # bit i of s takes candidate i
+            cnt, mask = 0, 0
+            for i in range(nc):
+                if (s >> i) & 1:
+                    cnt += 1
+                    mask |= 1 << ((cand >> (2 * i)) & 3)
+            if cnt != size or (mask & 6) == 6:
                 continue
             d = tb[M2D][n, mask] - 1
             good = True
             for i in range(tb[NACT][n, d]):
-                if _dot(tb[LROWS][n, d, i], X) < -tol:
+                if _dot4(tb[LROWS], n, d, i, X) < -tol:
                     good = False
             if not good:
                 continue
             for i in range(nc):
-                c = cand[i]
-                if (mask >> c) & 1 == 0 and _dot(tb[GACC][n, d, c], X) < -tol:
+                c = (cand >> (2 * i)) & 3
+                if (mask >> c) & 1 == 0 and _dot4(tb[GACC], n, d, c, X) < -tol:
                     good = False
             if good:
                 return d + 1
     mask = 0
     for i in range(nc):
-        mask |= 1 << cand[i]
+        mask |= 1 << ((cand >> (2 * i)) & 3)
     return tb[M2D][n, mask]
 
 
@@ -267,7 +284,7 @@ def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
         ist[4] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """Apply the event of guard g of the current domain at Xev (time fs[0])."""
     d0 = ist[0]
@@ -375,13 +392,12 @@ def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     ist[3] = kind
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work):
     """hybrid.HybridSimulator._segment for one held force over ``length`` [s]."""
     d = ist[0] - 1
     ng = tb[NG][n, d]
-    gk = tb[GK][n, d]
-    R, Rd, Rdd, tol = tb[GR][n, d], tb[GRD][n, d], tb[GRDD][n, d], tb[GTOL][n, d]
+    GK_, R, Rd, Rdd, TOL = tb[GK], tb[GR], tb[GRD], tb[GRDD], tb[GTOL]
     hm = tb[HMAX][n, d]
     K = 1
     h = length
@@ -397,8 +413,8 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     # A new input can make a contact force tensile at once: release first.
     gmin, gi = 0.0, -1
     for g in range(ng):
-        if 3 <= gk[g] < APEX:
-            v = _dot(R[g], X0)
+        if 3 <= GK_[n, d, g] < APEX:
+            v = _dot4(R, n, d, g, X0)
             if gi < 0 or v < gmin:
                 gmin, gi = v, g
     if gi >= 0 and gmin < -1e-9:
@@ -408,64 +424,60 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     jf = ist[3]
     released = _contact_of(jf) if 3 <= jf < APEX else -1
     for g in range(ng):
-        if gk[g] < 3 and gk[g] != released:
+        if GK_[n, d, g] < 3 and GK_[n, d, g] != released:
             if (
-                abs(_dot(R[g], X0)) <= 1e-9
-                and abs(_dot(Rd[g], X0)) <= 1e-9
-                and _dot(Rdd[g], X0) < -1e-9
+                abs(_dot4(R, n, d, g, X0)) <= 1e-9
+                and abs(_dot4(Rd, n, d, g, X0)) <= 1e-9
+                and _dot4(Rdd, n, d, g, X0) < -1e-9
             ):
                 new = _consistent_domain(tb, n, X0, 1e-12)
                 if new != ist[0]:
-                    _closed_at_rest(gk[g], new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+                    _closed_at_rest(GK_[n, d, g], new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
                     return OK
                 break
     ist[3] = -1
     # contacts that closed and released at this very instant (no instant reversal)
-    chat = np.zeros(3, np.int64)
+    chat = 0  # 4 bits per contact
     for k in range(4):
         if rt[k] == fs[0] and rc[k] >= 0:
-            chat[rc[k]] += 1
+            chat += 1 << (4 * rc[k])
     coef = work[3]
     reentry = work[4][:4]
     for g in range(4):
         reentry[g] = -2.0
     Xs, Xe, Xv = work[0], work[1], work[2]
-    if split and full:
-        E = tb[E_SUB][n, d]
-    else:
-        E = tb[E_FULL][n, d]
+    E = tb[E_SUB] if split and full else tb[E_FULL]
     cached = full  # the period's exponential (or its substep); else the Taylor series
     for k in range(K):
         if cached:
-            _matvec(E, Xs, Xe)
+            _matvec(E, n, d, Xs, Xe)
         else:
-            _state_at(tb[TAY][n, d], Xs, h, Xe)
-        any_cross = False
-        cross = np.zeros(4, np.bool_)
+            _state_at(tb[TAY], n, d, Xs, h, Xe)
+        cross = 0  # bit g: guard g may cross in this step
         for g in range(ng):
-            Gs, Ge = _dot(R[g], Xs), _dot(R[g], Xe)
-            armed = Gs > tol[g]
-            if k == 0 and not armed and abs(Gs) <= tol[g] and 3 <= gk[g] < APEX:
-                if _dot(Rd[g], Xs) < 0 and gk[g] != jf and chat[gk[g] - 3] < 2:
+            Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
+            armed = Gs > TOL[n, d, g]
+            if k == 0 and not armed and abs(Gs) <= TOL[n, d, g] and 3 <= GK_[n, d, g] < APEX:
+                twice = (chat >> (4 * (GK_[n, d, g] - 3))) & 15 >= 2
+                if _dot4(Rd, n, d, g, Xs) < 0 and GK_[n, d, g] != jf and not twice:
                     armed = True
             if armed:
                 if Ge <= 0:
-                    cross[g] = True
+                    cross |= 1 << g
                 else:
-                    Ds, De = _dot(Rd[g], Xs), _dot(Rd[g], Xe)
+                    Ds, De = _dot4(Rd, n, d, g, Xs), _dot4(Rd, n, d, g, Xe)
                     if Ds < 0 and De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
-                        cross[g] = True
-            elif k == 0 and abs(Gs) <= tol[g] and gk[g] != APEX:
-                _coef(tb[GRT][n, d, g], Xs, coef)
-                tau = _reentry(coef, h, tol[g])
-                c = _contact_of(gk[g])
-                if tau >= 0 and not (tau == 0.0 and chat[c] >= 2):
+                        cross |= 1 << g
+            elif k == 0 and abs(Gs) <= TOL[n, d, g] and GK_[n, d, g] != APEX:
+                _coef(tb[GRT], n, d, g, Xs, coef)
+                tau = _reentry(coef, h, TOL[n, d, g])
+                c = _contact_of(GK_[n, d, g])
+                if tau >= 0 and not (tau == 0.0 and (chat >> (4 * c)) & 15 >= 2):
                     reentry[g] = tau
-                    cross[g] = True
-            elif k > 0 and gk[g] < 3 and Ge < -tol[g]:
-                cross[g] = True
-            any_cross |= cross[g]
-        if not any_cross:
+                    cross |= 1 << g
+            elif k > 0 and GK_[n, d, g] < 3 and Ge < -TOL[n, d, g]:
+                cross |= 1 << g
+        if cross == 0:
             fs[0] += h
             if k == K - 1:
                 for i in range(NX):
@@ -478,10 +490,10 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
         # the earliest root inside this step
         best_tau, best_g = -1.0, -1
         for g in range(ng):
-            if not cross[g]:
+            if not (cross >> g) & 1:
                 continue
-            Gs, Ge = _dot(R[g], Xs), _dot(R[g], Xe)
-            _coef(tb[GRT][n, d, g], Xs, coef)
+            Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
+            _coef(tb[GRT], n, d, g, Xs, coef)
             if k == 0 and reentry[g] > -2.0:
                 tau = reentry[g]
             elif Gs <= 0:
@@ -501,7 +513,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             if record:
                 _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
             return OK
-        _state_at(tb[TAY][n, d], Xs, best_tau, Xv)
+        _state_at(tb[TAY], n, d, Xs, best_tau, Xv)
         fs[0] += best_tau
         _fire(tb, n, best_g, Xv, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
         return OK
@@ -545,7 +557,7 @@ def _hot_dot(hot, n, d, off, X):
     return s + hot[n, d, off + 6] * X[IU] + hot[n, d, off + 7]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call would count references on every argument
 def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     """One full period with nothing near a guard: a single exponential (HybridSimulator.
     _fast_period)."""
@@ -635,130 +647,54 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
     return OK
 
 
-@njit(cache=True, fastmath={"reassoc", "contract"})
-def _run_block(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, lo, hi, status):
-    """Robots lo..hi-1 of a batch, period by period: one vectorized pass over the robots
-    (structure of arrays: each robot's current domain's hot row copied into a column, so the
-    pass needs no gather) takes every robot that is away from its guards; the others take
-    the event path one by one."""
-    M = hi - lo
-    A = np.empty((HOT_WIDTH, M))
-    XS = np.empty((NX, M))
-    XE = np.empty((6, M))
-    GS, GE, DS = np.empty(M), np.empty(M), np.empty(M)
-    T = np.empty(M)
-    ok = np.empty(M, np.bool_)
-    done = np.zeros(M, np.bool_)
-    dom = np.empty(M, np.int64)
-    jf = np.empty(M, np.int64)
-    rt = np.full((M, 4), np.nan)
-    rc = np.full((M, 4), -1, np.int64)
-    ev_f = np.empty((8, 14))
-    ev_i = np.empty((8, 4), np.int64)
-    rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
-    work = np.empty((5, NTAY))
-    for m in range(M):
-        n = lo + m
-        dom[m], jf[m], T[m] = ists[n, 0], ists[n, 3], fss[n, 0]
-        for k in range(HOT_WIDTH):
-            A[k, m] = hots[n, dom[m] - 1, k]
-        for i in range(NX):
-            XS[i, m] = Xs[n, i]
-    for k in range(forces_t.shape[0]):
-        U = forces_t[k, lo:hi]
-        # the vectorized pass (the robot index innermost): state at the period's end, then
-        # every guard at both ends and its rate at the start
-        for m in range(M):
-            ok[m] = jf[m] == -1 and not done[m]
-            XS[IU, m] = U[m]
-        for i in range(6):
-            b = H_E + 8 * i
-            xe, au, a1 = XE[i], A[b + 6], A[b + 7]
-            for m in range(M):
-                xe[m] = au[m] * U[m] + a1[m]
-            for j in range(6):
-                a, x = A[b + j], XS[j]
-                for m in range(M):
-                    xe[m] += a[m] * x[m]
-        for g in range(4):
-            b = H_R + 8 * g
-            bd = H_RD + 8 * g
-            au, a1, du, d1 = A[b + 6], A[b + 7], A[bd + 6], A[bd + 7]
-            for m in range(M):
-                GS[m] = au[m] * U[m] + a1[m]
-                GE[m] = GS[m]
-                DS[m] = du[m] * U[m] + d1[m]
-            for j in range(6):
-                a, ad, x, xe = A[b + j], A[bd + j], XS[j], XE[j]
-                for m in range(M):
-                    GS[m] += a[m] * x[m]
-                    GE[m] += a[m] * xe[m]
-                    DS[m] += ad[m] * x[m]
-            for m in range(M):
-                Gs, Ge, Ds = GS[m], GE[m], DS[m]
-                tol = A[H_TOL + g, m]
-                if A[H_K + g, m] == APEX and Gs < -tol:
-                    continue  # falling: the apex guard is not armed
-                if Gs <= tol or Ge <= 0:
-                    ok[m] = False
-                elif Ds < 0:  # a possible dip inside the period
-                    De = A[bd + 7, m] + A[bd + 6, m] * U[m]
-                    for j in range(6):
-                        De += A[bd + j, m] * XE[j, m]
-                    if De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
-                        ok[m] = False
-        for m in range(M):
-            if ok[m]:
-                for i in range(6):
-                    XS[i, m] = XE[i, m]
-                T[m] += h
-        # the event path, robot by robot
-        for m in range(M):
-            if ok[m] or done[m]:
-                continue
-            n = lo + m
-            X = Xs[n]
-            for i in range(NX):
-                X[i] = XS[i, m]
-            X[IS], X[8] = 0.0, 1.0
-            fs, ist = fss[n], ists[n]
-            fs[0], ist[0], ist[3], ist[5] = T[m], dom[m], jf[m], 0
-            na = ist[2]
-            s = advance(tbs, hots, n, U[m], h, X, fs, ist, rt[m], rc[m], ev_f, ev_i, rec,
-                        False, work, max_apex)  # fmt: skip
-            if ist[2] > na and na < apex_z.shape[1]:
-                for e in range(ist[5]):
-                    if ev_i[e, 0] == APEX:
-                        apex_z[n, na] = ev_f[e, 2]
-            for i in range(NX):
-                XS[i, m] = X[i]
-            T[m], jf[m] = fs[0], ist[3]
-            if ist[0] != dom[m]:
-                dom[m] = ist[0]
-                for q in range(HOT_WIDTH):
-                    A[q, m] = hots[n, dom[m] - 1, q]
-            if s != OK:
-                status[n] = s
-                done[m] = True
-            if max_apex >= 0 and ist[2] >= max_apex:
-                done[m] = True
-    for m in range(M):
-        n = lo + m
-        for i in range(NX):
-            Xs[n, i] = XS[i, m]
-        fss[n, 0], ists[n, 0], ists[n, 3] = T[m], dom[m], jf[m]
+@njit(cache=True)
+def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex,
+               apex_z):  # fmt: skip
+    """Robot n of a batch through its held forces ``forces[n]``, period by period: the fast
+    period where it applies, else the event path. One robot at a time keeps its tables in
+    the cache."""
+    nf = forces.shape[1]
+    Xe = work[1]  # taken once: a view made in the loop would count a reference each time
+    for k in range(nf):
+        if max_apex >= 0 and ist[2] >= max_apex:
+            break
+        u = forces[n, k]
+        if _fast_period(hot, n, u, h, X, fs, ist, Xe):
+            continue
+        na = ist[2]
+        ist[5] = 0
+        s = advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, max_apex)
+        if ist[2] > na and na < apex_z.shape[1]:
+            for e in range(ist[5]):
+                if ev_i[e, 0] == APEX:
+                    apex_z[n, na] = ev_f[e, 2]
+        if s != OK:
+            return s
+    return OK
 
 
 @njit(cache=True, parallel=True)
-def run_batch(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, blocks):
+def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
     """N robots (tables and hot tables stacked along axis 0), each with its own held forces
-    ``forces_t[k, n]`` in period k; no recording; ``blocks`` blocks of robots run in
+    ``forces[n, k]`` in period k; no recording; ``blocks`` blocks of robots run in
     parallel. ``apex_z[n, j]`` gets the body height at the j-th apex. Returns the status of
-    each robot (OK or STALL)."""
+    each robot (OK or STALL). A robot whose domain is 0 starts in its state's consistent
+    domain (no impact pending)."""
     N = Xs.shape[0]
     status = np.zeros(N, np.int64)
     for b in prange(blocks):
         lo, hi = b * N // blocks, (b + 1) * N // blocks
-        if hi > lo:
-            _run_block(tbs, hots, forces_t, h, Xs, fss, ists, max_apex, apex_z, lo, hi, status)
+        rt = np.full(4, np.nan)
+        rc = np.full(4, -1, np.int64)
+        ev_f = np.empty((8, 14))
+        ev_i = np.empty((8, 4), np.int64)
+        rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
+        work = np.empty((5, NTAY))
+        for n in range(lo, hi):
+            rt[:] = np.nan
+            rc[:] = -1
+            if ists[n, 0] == 0:
+                ists[n, 0] = _consistent_domain(tbs, n, Xs[n], 1e-9)
+            status[n] = _run_robot(tbs, hots, n, forces, h, Xs[n], fss[n], ists[n], rt, rc,
+                                   ev_f, ev_i, rec, work, max_apex, apex_z)  # fmt: skip
     return status
