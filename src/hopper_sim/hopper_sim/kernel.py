@@ -222,12 +222,18 @@ def _contact_of(kind):
     return kind % 3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
-    accelerate apart."""
-    cr, co = tb[CROW], tb[COFF]
+    accelerate apart. (A call passes the six tables it reads, not all of them: each array
+    passed counts a reference on entry and on exit.)"""
+    return _domain_of(tb[CROW], tb[COFF], tb[M2D], tb[NACT], tb[LROWS], tb[GACC], n, X, tol)
+
+
+@njit(cache=True)
+def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
+    """:func:`_consistent_domain` on its tables."""
     nc, cand = 0, 0  # the candidates, 2 bits each, in the model's order
     for c in (1, 2, 0):  # stop, bottom, ground
         gap = cr[n, c, 0] * X[0] + cr[n, c, 1] * X[1] + cr[n, c, 2] * X[2] + co[n, c]
@@ -244,23 +250,23 @@ def _consistent_domain(tb, n, X, tol):
                     mask |= 1 << ((cand >> (2 * i)) & 3)
             if cnt != size or (mask & 6) == 6:
                 continue
-            d = tb[M2D][n, mask] - 1
+            d = m2d[n, mask] - 1
             good = True
-            for i in range(tb[NACT][n, d]):
-                if _dot4(tb[LROWS], n, d, i, X) < -tol:
+            for i in range(nact[n, d]):
+                if _dot4(lrows, n, d, i, X) < -tol:
                     good = False
             if not good:
                 continue
             for i in range(nc):
                 c = (cand >> (2 * i)) & 3
-                if (mask >> c) & 1 == 0 and _dot4(tb[GACC], n, d, c, X) < -tol:
+                if (mask >> c) & 1 == 0 and _dot4(gacc, n, d, c, X) < -tol:
                     good = False
             if good:
                 return d + 1
     mask = 0
     for i in range(nc):
         mask |= 1 << ((cand >> (2 * i)) & 3)
-    return tb[M2D][n, mask]
+    return m2d[n, mask]
 
 
 @njit(cache=True)
