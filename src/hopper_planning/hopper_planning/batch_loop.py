@@ -134,10 +134,9 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
                     break
                 continue  # nothing near a guard (most periods): no event
             ist[5] = 0
-            s = kernel.advance(
-                tbs, hots, n, applied, period, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work,
-                -1,
-            )  # fmt: skip
+            s = kernel._event_period(
+                tbs, n, applied, period, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1
+            )  # the fast period above did not take it
             for e in range(ist[5]):
                 if ev_i[e, 0] == kernel.APEX and hops < n_hops:
                     q0, q1, q2 = ev_f[e, 2], ev_f[e, 3], ev_f[e, 4]

@@ -215,6 +215,12 @@ def _hermite_dip(g0, g1, d0, d1, h):
     return False
 
 
+@njit(cache=True, inline="always")
+def _closed_twice(chat, c):
+    """Whether contact c closed and released twice at this instant (``chat``: 4 bits each)."""
+    return (chat >> (4 * c)) & 15 >= 2
+
+
 @njit(cache=True)
 def _contact_of(kind):
     if kind < 0 or kind == APEX:
@@ -297,9 +303,6 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     kind = tb[GK][n, d0 - 1, g]
     for i in range(NX):
         X[i] = Xev[i]
-    xm = np.empty(6)
-    for i in range(6):
-        xm[i] = X[i]
     loss = 0.0
     if record:
         _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, d0)
@@ -366,7 +369,7 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         ev_f[ne, 0] = fs[0]
         ev_f[ne, 1] = loss
         for i in range(6):
-            ev_f[ne, 2 + i] = xm[i]
+            ev_f[ne, 2 + i] = Xev[i]  # before the reset
             ev_f[ne, 8 + i] = X[i]
         ev_i[ne, 0] = kind
         ev_i[ne, 1] = d0
@@ -419,7 +422,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     # A new input can make a contact force tensile at once: release first.
     gmin, gi = 0.0, -1
     for g in range(ng):
-        if 3 <= GK_[n, d, g] < APEX:
+        if 3 <= GK_[n, d, g] < APEX:  # a release guard
             v = _dot4(R, n, d, g, X0)
             if gi < 0 or v < gmin:
                 gmin, gi = v, g
@@ -430,7 +433,8 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     jf = ist[3]
     released = _contact_of(jf) if 3 <= jf < APEX else -1
     for g in range(ng):
-        if GK_[n, d, g] < 3 and GK_[n, d, g] != released:
+        kind = GK_[n, d, g]
+        if kind < 3 and kind != released:
             if (
                 abs(_dot4(R, n, d, g, X0)) <= 1e-9
                 and abs(_dot4(Rd, n, d, g, X0)) <= 1e-9
@@ -438,7 +442,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             ):
                 new = _consistent_domain(tb, n, X0, 1e-12)
                 if new != ist[0]:
-                    _closed_at_rest(GK_[n, d, g], new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+                    _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
                     return OK
                 break
     ist[3] = -1
@@ -461,11 +465,11 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             _state_at(tb[TAY], n, d, Xs, h, Xe)
         cross = 0  # bit g: guard g may cross in this step
         for g in range(ng):
+            kind, tol = GK_[n, d, g], TOL[n, d, g]
             Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
-            armed = Gs > TOL[n, d, g]
-            if k == 0 and not armed and abs(Gs) <= TOL[n, d, g] and 3 <= GK_[n, d, g] < APEX:
-                twice = (chat >> (4 * (GK_[n, d, g] - 3))) & 15 >= 2
-                if _dot4(Rd, n, d, g, Xs) < 0 and GK_[n, d, g] != jf and not twice:
+            armed = Gs > tol
+            if k == 0 and not armed and abs(Gs) <= tol and 3 <= kind < APEX:
+                if _dot4(Rd, n, d, g, Xs) < 0 and kind != jf and not _closed_twice(chat, kind - 3):
                     armed = True
             if armed:
                 if Ge <= 0:
@@ -474,14 +478,13 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
                     Ds, De = _dot4(Rd, n, d, g, Xs), _dot4(Rd, n, d, g, Xe)
                     if Ds < 0 and De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
                         cross |= 1 << g
-            elif k == 0 and abs(Gs) <= TOL[n, d, g] and GK_[n, d, g] != APEX:
+            elif k == 0 and abs(Gs) <= tol and kind != APEX:
                 _coef(tb[GRT], n, d, g, Xs, coef)
-                tau = _reentry(coef, h, TOL[n, d, g])
-                c = _contact_of(GK_[n, d, g])
-                if tau >= 0 and not (tau == 0.0 and (chat >> (4 * c)) & 15 >= 2):
+                tau = _reentry(coef, h, tol)
+                if tau >= 0 and not (tau == 0.0 and _closed_twice(chat, _contact_of(kind))):
                     reentry[g] = tau
                     cross |= 1 << g
-            elif k > 0 and GK_[n, d, g] < 3 and Ge < -TOL[n, d, g]:
+            elif k > 0 and kind < 3 and Ge < -tol:
                 cross |= 1 << g
         if cross == 0:
             fs[0] += h
@@ -602,6 +605,13 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
         if record:
             _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
         return OK
+    return _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex)
+
+
+@njit(cache=True)
+def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
+    """The period of :func:`advance` that the fast period did not take: segment by segment
+    to its end, through its events."""
     t_end = fs[0] + h
     fs[2] = t_end
     same = 0
@@ -642,8 +652,8 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
             _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
             ist[6] = k + 1
             continue
-        status = advance(
-            tb, hot, 0, forces[k], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, True, work, max_apex
+        status = _event_period(
+            tb, 0, forces[k], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, True, work, max_apex
         )
         if status != OK:
             return status
@@ -669,7 +679,7 @@ def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work,
             continue
         na = ist[2]
         ist[5] = 0
-        s = advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, max_apex)
+        s = _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, max_apex)
         if ist[2] > na and na < apex_z.shape[1]:
             for e in range(ist[5]):
                 if ev_i[e, 0] == APEX:
