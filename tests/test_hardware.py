@@ -283,13 +283,15 @@ def test_corrupted_foreign_stale_frames_are_dropped_and_counted(bridge, ros):
             sent["stale"] += 1
         time.sleep(0.001)
     other.close()
+    t_sent = time.time()
     spin_until(ros, lambda: len(states) >= sent["valid"], 5.0)
     spin_until(ros, lambda: False, 0.3)
     heights = [round(s.position[0] / RES) for s in states]
     assert 99999 not in heights  # nothing corrupted, foreign or stale was published
-    # The hardware's clock convention: every stamp is system time (no /clock).
-    assert abs(stamp_to_float(states[-1].header.stamp) - time.time()) < 2.0
-    assert len(states) == sent["valid"]
+    assert len(states) == sent["valid"], (len(states), sent)
+    # The hardware's clock convention: every stamp is system time (no /clock), taken when
+    # the frame arrived.
+    assert abs(stamp_to_float(states[-1].header.stamp) - t_sent) < 2.0
     c = bridge_counters(ros, bridge["diags"])
     spoiled = sum(int(c[k]) for k in ("rx_auth", "rx_malformed", "rx_version", "rx_session"))
     assert spoiled == sent["corrupt"] + sent["forged"]

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -339,6 +340,72 @@ def test_a_stalled_node_still_exits_after_sigint(ros_env):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+_STALLED_TEARDOWN = """
+import ctypes, rclpy
+from rclpy.node import Node
+from hopper_ros.node_util import run_nodes
+
+hold_the_lock = ctypes.PyDLL(None).sleep  # libc sleep(3) without releasing the GIL
+
+
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck")
+        self.create_timer(0.05, lambda: print("up", flush=True))
+
+    def leave_safe(self):
+        if "{where}" == "leave_safe":
+            hold_the_lock(600)
+        print("safe", flush=True)
+
+    def destroy_node(self):
+        if "{where}" == "teardown":
+            hold_the_lock(600)
+        super().destroy_node()
+
+
+run_nodes([Stuck])
+"""
+
+
+@pytest.mark.parametrize("where", ["teardown", "leave_safe"])
+def test_a_stall_holding_the_interpreter_lock_still_ends_the_process(ros_env, where):
+    """A stall in the middleware can hold the interpreter's lock, so no Python thread can end
+    the process. Once the robot is left safe, the kernel's alarm ends it and the supervisor
+    counts a forced exit; a stall before the safe state is sent ends it as a failure. Both
+    print every thread's stack first."""
+    from hopper_bringup.supervisor import Supervisor
+    from hopper_ros.node_util import SHUTDOWN_GRACE, TEARDOWN_ALARM
+
+    p = subprocess.Popen(
+        [sys.executable, "-c", _STALLED_TEARDOWN.replace("{where}", where)],
+        env=ros_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert p.stdout.readline().strip() == "up"
+        t0 = time.monotonic()
+        p.send_signal(2)
+        code = p.wait(SHUTDOWN_GRACE + 10)
+        waited = time.monotonic() - t0
+        out, err = p.stdout.read(), p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert "most recent call first" in err
+    sup = Supervisor([], ros_env)
+    sup.codes = {"robot": code}
+    if where == "teardown":
+        assert "safe" in out and code == TEARDOWN_ALARM, (code, err[-2000:])
+        assert SHUTDOWN_GRACE <= waited <= SHUTDOWN_GRACE + 4
+        assert sup.failed() == {} and sup.forced() == ["robot"]
+    else:
+        assert "safe" not in out and code == 1, (code, err[-2000:])
+        assert sup.failed() == {"robot": 1}
 
 
 def test_robot_yaml_and_node_files_load_through_params_file(ros_env, ros, tmp_path):

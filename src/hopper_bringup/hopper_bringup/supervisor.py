@@ -19,11 +19,11 @@ import rclpy
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
 
-from hopper_ros.node_util import FORCED_EXIT
+from hopper_ros.node_util import FORCED_EXIT, TEARDOWN_ALARM
 
 from .graph import NodeSpec
 
-CLEAN_EXITS = (0, -signal.SIGINT, FORCED_EXIT)
+CLEAN_EXITS = (0, -signal.SIGINT, FORCED_EXIT, TEARDOWN_ALARM)
 ESSENTIAL = ("robot", "recorder", "board")  # their end decides the robot's state and the bag
 
 
@@ -146,7 +146,7 @@ class Supervisor:
         forced = sorted(
             r
             for r, c in self.codes.items()
-            if c == FORCED_EXIT or (c == "killed" and r not in ESSENTIAL)
+            if c in (FORCED_EXIT, TEARDOWN_ALARM) or (c == "killed" and r not in ESSENTIAL)
         )
         if forced:
             print(f"warning: forced exit at shutdown: {forced}", file=sys.stderr)

@@ -275,16 +275,37 @@ def run_nodes(factories, args=None, usage: str | None = None) -> None:
     try:
         spin_until_shutdown(ex)
     finally:
-        # A backstop that needs no Python thread to run: should the teardown below stall in
-        # the middleware with the interpreter locked, faulthandler's own thread prints every
-        # thread's stack and ends the process (exit code 1).
+        # Backstops that need no Python thread (a stall in the middleware can hold the
+        # interpreter's lock). Until the robot is left safe, faulthandler's own thread prints
+        # every stack and ends the process with exit code 1: a failure, the safe state is not
+        # known to have been sent.
         faulthandler.dump_traceback_later(SHUTDOWN_GRACE + 2.0, exit=True)
         for n in reversed(nodes):  # the last made first: a robot's loop stops before the rest
             leave_safe(n)
         time.sleep(0.1)  # the safe commands reach their subscribers before the nodes go
+        _arm_teardown_alarm()
+        # The executor lets go of every entity while the nodes still exist. Left to the
+        # executor's destructor (after destroy_node), the release destroys each entity under
+        # the interpreter's lock while the middleware may be delivering a last event to it
+        # (a peer leaving the graph): seen to deadlock.
+        ex.shutdown(SHUTDOWN_GRACE / 2)
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+TEARDOWN_ALARM = -signal.SIGALRM  # exit code of a process whose teardown stalled once safe
+
+
+def _arm_teardown_alarm() -> None:
+    """After the robot is left safe, only the teardown remains. Should it stall, faulthandler
+    prints every stack and the kernel ends the process with SIGALRM a second later
+    (:data:`TEARDOWN_ALARM`, counted as a forced exit, not a failure). Both work while a
+    thread holds the interpreter's lock."""
+    faulthandler.cancel_dump_traceback_later()
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    faulthandler.dump_traceback_later(SHUTDOWN_GRACE, exit=False)
+    signal.alarm(int(SHUTDOWN_GRACE) + 1)
 
 
 def run_node(factory, args=None, **kwargs) -> None:
