@@ -2,6 +2,7 @@
 in the robot interface's process, commands applied on a fixed schedule), and lockstep stays
 deterministic whichever way the loop is wired."""
 
+import math
 import os
 
 import numpy as np
@@ -15,18 +16,67 @@ def traj_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("trajectories")
 
 
+STALLED = 5  # periods of a hop without their command (held): enough to move an apex 1 cm
+
+
+def unexplained_apex_errors(hops, target, tolerance, after):
+    """The hops after ``after`` whose true apex is off ``target`` by ``tolerance`` or more
+    without a cause the board counted: a hop is explained if the board held a stale command
+    in ``STALLED`` or more of its periods (a stalled loop on a shared machine), or, after
+    such a hop, while its apex error shrinks hop by hop (the open-loop robot recovering)."""
+    bad, recovering, prev = [], False, math.inf
+    for h in hops:
+        z, n = h["apex_clearance_true_m"], h.get("unanswered_periods") or 0
+        if z is None:
+            continue
+        err = abs(z - target)
+        if n >= STALLED:
+            recovering = True
+        elif err >= tolerance and not (recovering and err < prev):
+            if h["hop"] > after:
+                bad.append((h["hop"], round(z, 4), n))
+            recovering = False
+        elif err < tolerance:
+            recovering = False
+        prev = err
+    return bad
+
+
+def test_apex_errors_are_explained_only_by_counted_stalls():
+    rows = [
+        (0.30, 0),
+        (0.2998, 0),
+        (0.25, 9),  # a stall: explained
+        (0.26, 0),  # recovering
+        (0.275, 1),
+        (0.2995, 0),
+        (0.28, 0),  # off 2 cm with nothing counted
+        (0.285, 0),  # shrinking, but no stall started it
+    ]
+    hops = [
+        {"hop": i + 1, "apex_clearance_true_m": z, "unanswered_periods": n}
+        for i, (z, n) in enumerate(rows)
+    ]
+    assert unexplained_apex_errors(hops, 0.3, 0.01, 0) == [(7, 0.28, 0), (8, 0.285, 0)]
+    hops[3]["apex_clearance_true_m"] = 0.24  # worse after the stall: not a recovery
+    assert unexplained_apex_errors(hops, 0.3, 0.01, 0)[0] == (4, 0.24, 0)
+
+
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_hardware_backend_holds_every_apex_within_a_centimetre(
     ros_env, traj_dir, tmp_path
 ):
     """1 kHz against the board emulator on the same two cores, open loop: every true apex
-    after hop 5 within 1 cm of 0.3 m, and (nearly) every period answered on schedule."""
+    after hop 5 within 1 cm of 0.3 m unless the board counted the stall that moved it (and
+    then the robot recovers), and (nearly) every period answered on schedule."""
     s = bringup(ros_env, traj_dir, tmp_path, "--hops", "20", *hardware_backend())
     assert_ok(s)
     assert s["loop"] == "chained" and s["actuation_periods"] >= 1
     true = [h for _, h in true_apexes(s, after=5) if h is not None]
     assert len(true) >= 14, s["hops"]
-    assert np.max(np.abs(np.array(true) - 0.3)) < 0.01, true
+    assert all(h["unanswered_periods"] is not None for h in s["hops"][1:]), s["hops"]
+    bad = unexplained_apex_errors(s["hops"], 0.3, 0.01, after=5)
+    assert not bad, (bad, [(h["hop"], h["apex_clearance_true_m"]) for h in s["hops"]])
     assert s["target"]["held"], s["target"]
     board = s["board"]
     unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]

@@ -284,6 +284,7 @@ def main(argv=None) -> int:
         for line in o.truth_log.read_text().splitlines():
             apex = json.loads(line)
             w.eval.true_apex[apex["hop"]] = apex["clearance"]
+            w.eval.unanswered[apex["hop"]] = apex.get("unanswered_periods")
     board = {}
     if o.board_summary is not None and o.board_summary.exists():
         board = json.loads(o.board_summary.read_text())
@@ -350,13 +351,19 @@ def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()
 
 
 def print_summary(s: dict):
-    print(f"{'hop':>4} {'apex true [m]':>14} {'apex est [m]':>13} {'target':>7} {'peak F [N]':>11}")
+    board = any(r.get("unanswered_periods") is not None for r in s["hops"])
+    print(
+        f"{'hop':>4} {'apex true [m]':>14} {'apex est [m]':>13} {'target':>7} {'peak F [N]':>11}"
+        + (f" {'unanswered':>10}" if board else "")
+    )
     for r in s["hops"]:
         tr = r.get("apex_clearance_true_m")
+        un = r.get("unanswered_periods")
         print(
             f"{r['hop']:>4} {tr if tr is not None else float('nan'):>14.4f} "
             f"{r['apex_clearance_est_m']:>13.4f} {r['target_m']:>7.3f} "
             f"{r.get('peak_force_N', float('nan')):>11.1f}"
+            + (f" {un if un is not None else '-':>10}" if board else "")
         )
     e = s["estimator"]
     print(

@@ -53,6 +53,7 @@ class RunEvaluation:
         self.touchdowns: list[float] = []
         self.liftoffs: list[float] = []
         self.true_apex: dict[int, float] = {}
+        self.unanswered: dict[int, int] = {}  # hop -> the board's periods without a command
         self.true_touchdowns: list[float] = []
         self.monitor: dict[int, dict] = {}
         self.agree = self.compared = 0
@@ -113,7 +114,9 @@ class RunEvaluation:
 
     def hops(self, params=None) -> list[dict]:
         """One row per apex (in time order): the estimated apex, the true one where known,
-        the touchdown and lift-off before it, peak force and work of the hop (from the
+        the board's periods since the last apex that held a stale command for want of a
+        timely one (against the board emulator; None elsewhere), the touchdown and lift-off
+        before it, peak force and work of the hop (from the
         monitor, or from the samples when kept; electrical energy too with ``params``)."""
         rows = []
         samples = np.array(sorted(self._samples)) if self._samples else np.zeros((0, 4))
@@ -131,6 +134,7 @@ class RunEvaluation:
                 "liftoff_s": lo[0] if lo else NAN,
                 "stance_s": lo[0] - td[-1] if lo else NAN,
                 "apex_clearance_true_m": self.true_apex.get(a.hop),
+                "unanswered_periods": self.unanswered.get(a.hop),
                 "target_m": self.target_at(a.hop),
             }
             row.update(self.monitor.get(a.hop, {}))

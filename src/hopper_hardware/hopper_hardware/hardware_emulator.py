@@ -123,6 +123,10 @@ class Board:
         # latencies: a board that runs for hours keeps its memory flat.
         self.applied: deque[int] = deque(maxlen=100_000)
         self.apexes: deque[dict] = deque(maxlen=10_000)  # the newest true apexes
+        # Periods without their command since the last apex (previous command held), and of
+        # those the ones while this board was behind: each true apex carries both, so a hop
+        # that lost force to a stalled loop says so.
+        self._unanswered = self._unanswered_behind = 0
         self.truth_log = None  # an open text file: true apexes as JSON lines
         self.watchdog_tripped = False
         self.last_echo = -1  # sensor sequence the newest applied command answered
@@ -183,7 +187,10 @@ class Board:
         if pkt is not None:
             self._apply(pkt)
         elif self.delayed and self.enabled:
-            self.counters["cmd_missing_board_behind" if self.behind else "cmd_missing"] += 1
+            behind = self.behind
+            self.counters["cmd_missing_board_behind" if behind else "cmd_missing"] += 1
+            self._unanswered += 1
+            self._unanswered_behind += behind
         if self.pending:  # anything for a period already gone (cannot happen, but bounded)
             for k in [k for k in self.pending if not seq_newer(k, self.seq)]:
                 del self.pending[k]
@@ -203,7 +210,14 @@ class Board:
         events = self.sim.advance(force, self.period, record=False)
         for e in events:
             if e.kind == "apex":
-                apex = {"t": e.t, "hop": e.hop, "clearance": self.model.foot_height(e.x_plus[:3])}
+                apex = {
+                    "t": e.t,
+                    "hop": e.hop,
+                    "clearance": self.model.foot_height(e.x_plus[:3]),
+                    "unanswered_periods": self._unanswered,
+                    "unanswered_periods_board_behind": self._unanswered_behind,
+                }
+                self._unanswered = self._unanswered_behind = 0
                 self.apexes.append(apex)
                 if self.truth_log is not None:
                     self.truth_log.write(json.dumps(apex) + "\n")

@@ -523,6 +523,24 @@ def test_board_drops_and_counts_a_late_command_and_holds_the_previous():
     assert board.current_ma == 2000
 
 
+def test_each_true_apex_counts_the_periods_of_its_hop_without_a_command():
+    """Six periods left unanswered in the first hop: its true apex says so, the next one
+    starts from zero (the count says which hop a stalled loop disturbed)."""
+    board = session_board()
+    seq = 1
+    for k in range(1, 2000):
+        board.sensor_frame(0)
+        if not (300 <= k < 306):
+            board.on_command(board_command(seq, 0, echo=k, delay=1))
+            seq += 1
+        board.step()
+        if len(board.apexes) == 2:
+            break
+    per_hop = [a["unanswered_periods"] for a in board.apexes]
+    assert per_hop == [6, 0] and board.counters["cmd_missing"] == 6
+    assert all(a["unanswered_periods_board_behind"] == 0 for a in board.apexes)
+
+
 def test_clock_mapping_is_fixed_while_active():
     core = new_core({"link_timeout": 1e9, "watchdog_timeout": 1e9})
     core.receive(sensor(1, stamp_us=1000), PEER, 10.0030)  # learned: 3 ms of delay
