@@ -5,7 +5,9 @@ different parameters (each within 10 % of the shipped set) advanced together on 
 
 One 0.3 m hop of the default double-spring robot with 1 kHz zero-order-hold input (a 200 N,
 50 ms half-sine after touchdown, sampled per period), from apex to the next apex. All solvers
-are measured in the same run; the reference runs DOP853 at rtol 1e-10, atol 1e-12 with one
+are measured in the same run, taking turns, each timed call after an untimed one of the same
+solver (warm caches, as in a running node; the kernel's cold-cache time is reported too); the
+reference runs DOP853 at rtol 1e-10, atol 1e-12 with one
 solve_ivp call per control period and domain. MuJoCo gets the equivalent model: the three
 bodies on slide joints of the same coordinates (z_b, y down, delta), the springs and dampers
 as joint stiffness and damping, the hardstops as joint limits, the foot on the ground as a
@@ -118,19 +120,31 @@ def main():
     tr = exact()
     cold = time.perf_counter() - t0
     t_hop = tr.t[-1]
-    exact_times, ref_times, fast_times = [], [], []
+
+    def reference():
+        return reference_simulate(model, x0, forces, PERIOD, t_hop, rtol=1e-10, atol=1e-12)
+
+    # The solvers take turns (a drift of the machine's speed hits all of them alike). Each
+    # timed call follows an untimed one of the same solver, so it finds its tables in the
+    # cache as a running node does; the kernel's first call after the other solvers' work is
+    # timed too (its cold-cache figure).
+    exact_times, ref_times, fast_times, fast_cold = [], [], [], []
+
+    def timed(f, times):
+        t0 = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t0)
+        return out
+
     for _ in range(a.repeats):
-        t0 = time.perf_counter()
-        tr = exact()
-        exact_times.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        trf = compiled()
-        fast_times.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        _ts, xs, _evs = reference_simulate(model, x0, forces, PERIOD, t_hop, rtol=1e-10, atol=1e-12)
-        ref_times.append(time.perf_counter() - t0)
+        exact()
+        tr = timed(exact, exact_times)
+        timed(compiled, fast_cold)
+        trf = timed(compiled, fast_times)
+        reference()
+        _ts, xs, _evs = timed(reference, ref_times)
     te, tref = statistics.median(exact_times), statistics.median(ref_times)
-    tf = statistics.median(fast_times)
+    tf, tf_cold = statistics.median(fast_times), statistics.median(fast_cold)
     err = float(np.abs(tr.x[-1, :3] - xs[-1, :3]).max())
     err_fast = float(np.abs(trf.x[-1, :3] - xs[-1, :3]).max())
     figures = {
@@ -144,6 +158,7 @@ def main():
         "speedup_vs_solve_ivp": round(tref / te, 1),
         "final_position_difference_m": err,
         "kernel_wall_ms_median": round(tf * 1e3, 3),
+        "kernel_wall_ms_cold_cache_median": round(tf_cold * 1e3, 3),
         "kernel_realtime_factor": round(t_hop / tf, 1),
         "kernel_speedup_vs_python_path": round(te / tf, 1),
         "kernel_final_position_difference_m": err_fast,
@@ -155,6 +170,8 @@ def main():
     print(f"{'exact, Python path':<28}{te * 1e3:>12.2f}{t_hop / te:>14.0f}")
     label = "exact, compiled kernel"
     print(f"{label:<28}{tf * 1e3:>12.2f}{t_hop / tf:>14.0f}   error {err_fast:.2e} m")
+    label = "  its first call after others"
+    print(f"{label:<28}{tf_cold * 1e3:>12.2f}{t_hop / tf_cold:>14.0f}   (cold cache)")
     print(f"{'solve_ivp DOP853 + events':<28}{tref * 1e3:>12.2f}{t_hop / tref:>14.1f}")
     print(f"speed-up {tref / te:.1f}x; final positions differ by {err:.2e} m")
     try:
