@@ -38,7 +38,7 @@ OK, FULL, STALL = 0, 2, 3
     E_FULL,  # (6, 9, 9) expm(A_bar h) of the period h
     E_SUB,  # (6, 9, 9) expm(A_bar h / msub)
     MSUB,  # (6,) substeps of a period within the Taylor range
-    TAY,  # (6, 20, 9, 9) Taylor matrices A_bar^m / m!
+    TAY,  # (6, 20, 6, 9) Taylor matrices A_bar^m / m!, their rows of q and q'
     HMAX,  # (6,) longest step of the Taylor range [s]
     NG,  # (6,) guards per domain
     GK,  # (6, 4) guard kinds
