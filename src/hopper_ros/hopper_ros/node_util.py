@@ -254,7 +254,9 @@ def check_command_line(args, usage: str) -> None:
 
 def run_nodes(factories, args=None, usage: str | None = None) -> None:
     """Create the nodes, spin them on one executor until SIGINT or SIGTERM, then leave each
-    safe and shut down. A node that fails to start ends the process with exit code 2.
+    safe and shut down. A node that fails to start ends the process with exit code 2. It is
+    the process's main: once the robot is safe, an alarm ends the process should the rest of
+    its end stall (:func:`_arm_teardown_alarm`).
     ``usage``: the ``--help`` text (see :func:`check_command_line`)."""
     check_command_line(args, usage or "")
     init_ros(args)
