@@ -27,6 +27,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
+# LLVM may fuse a multiply and an add into one instruction with one rounding (the Taylor sums
+# and dot products are chains of them); nothing else of fast math: no reassociation, and NaN
+# and infinities keep their meaning (the kernel uses NaN as "none").
+FMA = {"contract"}
+
 NX = 9
 IU, IS = 6, 7
 NTAY = 20
@@ -62,7 +67,7 @@ OK, FULL, STALL = 0, 2, 3
 N_FIELDS = 23
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _dot4(A, n, d, g, X):
     """Row g of domain d of robot n of a stacked (robots, 6, rows, NX) table, times X.
     Indexing in place, not through a view: a view of a table every robot shares would count
@@ -73,7 +78,7 @@ def _dot4(A, n, d, g, X):
     return s
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _matvec(A, n, d, X, out):
     """The (robots, 6, NX, NX) table's matrix of robot n, domain d, times X: the rows of
     q and q'; u, du/dt and 1 move as their own equations say (du/dt constant)."""
@@ -85,7 +90,7 @@ def _matvec(A, n, d, X, out):
     out[IU], out[IS], out[8] = X[IU] + A[n, d, IU, IS] * X[IS], X[IS], X[8]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _state_at(tay, n, d, X, tau, out):
     """Exact state after tau (within the Taylor range): sum_m tau^m T_m X (``tay``: the
     stacked Taylor matrices); u, du/dt and 1 as their own equations say."""
@@ -107,7 +112,7 @@ def _state_at(tay, n, d, X, tau, out):
     out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _coef(grt, n, d, g, X, out):
     """Taylor coefficients of guard g of domain d of robot n at X."""
     for m in range(NTAY):
@@ -118,7 +123,7 @@ def _coef(grt, n, d, g, X, out):
             out[m] += grt[n, d, g, m, j] * x
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _root(c, n0, lo, hi):
     """Root in [lo, hi] of the polynomial c[n0:] with p(lo) > 0 >= p(hi): Newton safeguarded
     by bisection (hybrid._root)."""
@@ -141,7 +146,7 @@ def _root(c, n0, lo, hi):
     return tau
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _first_nonpositive(c, n0, h):
     """The first of the 32 points h i / 32 (i = 1..32) where the polynomial c[n0:] is <= 0
     (0 if none). Four points at a time: four Horner chains side by side."""
@@ -165,7 +170,7 @@ def _first_nonpositive(c, n0, h):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _scan_root(c, n0, h):
     """First root after a sign change on 32 points of (0, h] (-1 if none)."""
     i = _first_nonpositive(c, n0, h)
@@ -174,7 +179,7 @@ def _scan_root(c, n0, h):
     return _root(c, n0, h * (i - 1) / 32.0, h * i / 32.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _reentry(c, h, zero):
     """hybrid._reentry: 0 if the guard turns negative at once, the first return to zero in
     (0, h] after it turned positive, -1 if it stays positive."""
@@ -195,7 +200,7 @@ def _reentry(c, h, zero):
     return _root(c, j, h * (i - 1) / 32.0, h * i / 32.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _hermite_dip(g0, g1, d0, d1, h):
     """Whether the cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
     c = d0 * h
@@ -215,20 +220,20 @@ def _hermite_dip(g0, g1, d0, d1, h):
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _closed_twice(chat, c):
     """Whether contact c closed and released twice at this instant (``chat``: 4 bits each)."""
     return (chat >> (4 * c)) & 15 >= 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _contact_of(kind):
     if kind < 0 or kind == APEX:
         return -1
     return kind % 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
@@ -237,7 +242,7 @@ def _consistent_domain(tb, n, X, tol):
     return _domain_of(tb[CROW], tb[COFF], tb[M2D], tb[NACT], tb[LROWS], tb[GACC], n, X, tol)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
     """:func:`_consistent_domain` on its tables."""
     nc, cand = 0, 0  # the candidates, 2 bits each, in the model's order
@@ -275,7 +280,7 @@ def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
     return m2d[n, mask]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _kinetic(M, X):
     e = 0.0
     for i in range(3):
@@ -284,7 +289,7 @@ def _kinetic(M, X):
     return e
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
     n = ist[4]
     if n < len(rec_t):
@@ -296,7 +301,7 @@ def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
         ist[4] = n + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """Apply the event of guard g of the current domain at Xev (time fs[0])."""
     d0 = ist[0]
@@ -380,7 +385,7 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, after)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """A contact closed at rest: the domain changes, the state does not (no impact)."""
     d0 = ist[0]
@@ -401,7 +406,7 @@ def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     ist[3] = kind
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work):
     """hybrid.HybridSimulator._segment for one held force over ``length`` [s]."""
     d = ist[0] - 1
@@ -558,7 +563,7 @@ def hot_table(tb):
     return hot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FMA, inline="always")
 def _hot_dot(hot, n, d, off, X):
     s = 0.0
     for j in range(6):
@@ -566,7 +571,7 @@ def _hot_dot(hot, n, d, off, X):
     return s + hot[n, d, off + 6] * X[IU] + hot[n, d, off + 7]
 
 
-@njit(cache=True, inline="always")  # a call would count references on every argument
+@njit(cache=True, fastmath=FMA, inline="always")  # a call would count references on every argument
 def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     """One full period with nothing near a guard: a single exponential (HybridSimulator.
     _fast_period)."""
@@ -597,7 +602,7 @@ def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """One period of held force ``u`` [N] (HybridSimulator.advance); stops early at the
     ``max_apex``-th apex (-1: never). Returns OK or STALL. ``hot``: :func:`hot_table`."""
@@ -608,7 +613,7 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
     return _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """The period of :func:`advance` that the fast period did not take: segment by segment
     to its end, through its events."""
@@ -635,7 +640,7 @@ def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex):
     """Periods of held forces (``forces[k]`` on the k-th period from now) of robot 0 of the
     tables, recording grid points and both sides of events; stops at the ``max_apex``-th
@@ -663,7 +668,7 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex,
                apex_z):  # fmt: skip
     """Robot n of a batch through its held forces ``forces[n]``, period by period: the fast
@@ -689,7 +694,7 @@ def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work,
     return OK
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, fastmath=FMA, parallel=True)
 def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
     """N robots (tables and hot tables stacked along axis 0), each with its own held forces
     ``forces[n, k]`` in period k; no recording; ``blocks`` blocks of robots run in
