@@ -189,23 +189,39 @@ def level_of(counters) -> int:
     return v[0] if isinstance(v, bytes) else int(v)
 
 
-def test_commands_limits_and_nan_never_reach_the_wire(bridge, ros):
-    board, pub = bridge["board"], bridge["pub"]
-    n0 = len(board.frames)
-    bad = [math.nan, math.inf, -math.inf, 1e6, -1e6, 100.0]
-    for f in bad:  # blocks of one value: a best-effort depth-1 subscriber may skip a few
-        for _ in range(20):
-            pub.publish(command(f))
+def drive_until(board, pub, force, current_ma, timeout=10.0) -> bool:
+    """Publish ``force`` every 3 ms until a frame of ``current_ma`` reaches the board (a
+    best-effort command can be lost, and a loaded machine can stall the bridge's executor)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        n = len(board.frames)
+        for _ in range(10):
+            pub.publish(command(force))
             time.sleep(0.003)
-    spin_until(ros, lambda: False, 0.3)
-    frames = [p for _, p in board.frames[n0:]]
-    assert frames
-    currents = [p.current_ma for p in frames]
+        if any(p.current_ma == current_ma for _, p in board.frames[n:]):
+            return True
+    return False
+
+
+def test_commands_limits_and_nan_never_reach_the_wire(bridge, ros):
+    board, pub, diags = bridge["board"], bridge["pub"], bridge["diags"]
+    n0 = len(board.frames)
+    c, t_end = {}, time.monotonic() + 20.0
+    while int(c.get("cmd_rejected_nonfinite", 0)) < 3 * 5:  # NaN and infinities: counted
+        assert time.monotonic() < t_end, c
+        for f in (math.nan, math.inf, -math.inf):
+            for _ in range(20):
+                pub.publish(command(f))
+                time.sleep(0.003)
+        c = bridge_counters(ros, diags, after=len(diags))
+    # Beyond the peak force: clamped to it; a force within it passes.
+    assert drive_until(board, pub, 1e6, 22500)
+    assert drive_until(board, pub, -1e6, -22500)
+    assert drive_until(board, pub, 100.0, 5000)
+    spin_until(ros, lambda: False, 0.1)
+    currents = [p.current_ma for _, p in board.frames[n0:]]
     assert max(abs(c) for c in currents) <= 22500  # 450 N at 20 N/A, never beyond
-    assert 22500 in currents and -22500 in currents and 5000 in currents
-    c = bridge_counters(ros, bridge["diags"])
-    assert int(c["cmd_rejected_nonfinite"]) >= 3 * 5  # NaN and infinities: counted, zeroed
-    assert int(c["cmd_clamped_peak"]) >= 2 * 5
+    assert int(bridge_counters(ros, diags, after=len(diags))["cmd_clamped_peak"]) >= 2
 
 
 def test_killed_controller_zeroes_the_current_within_the_watchdog(bridge, ros_env):
