@@ -153,11 +153,7 @@ def bridge(ros_env, ros):
     # The publisher can see the match before the bridge's reader does (a best-effort sample
     # sent then is lost): drive a small current until it reaches the board, then let the
     # watchdog zero it.
-    t_end = time.monotonic() + 10.0
-    while not any(p.current_ma == 500 for _, p in board.frames[-20:]):
-        assert time.monotonic() < t_end, "no command reached the board"
-        pub.publish(command(10.0))  # 10 N at 20 N/A
-        spin_until(ros, lambda: False, 0.005)
+    assert drive_until(board, pub, 10.0, 500), "no command reached the board"  # 10 N, 20 N/A
     assert spin_until(ros, lambda: board.frames[-1][1].current_ma == 0, 2.0)
     yield {"board": board, "proc": proc, "diags": diags, "pub": pub}
     board.close()

@@ -116,8 +116,8 @@ class RunEvaluation:
         """One row per apex (in time order): the estimated apex, the true one where known,
         the board's periods since the last apex that held a stale command for want of a
         timely one (against the board emulator; None elsewhere), the touchdown and lift-off
-        before it, peak force and work of the hop (from the
-        monitor, or from the samples when kept; electrical energy too with ``params``)."""
+        before it, peak force and work of the hop (from the monitor, or from the samples when
+        kept; electrical energy too with ``params``)."""
         rows = []
         samples = np.array(sorted(self._samples)) if self._samples else np.zeros((0, 4))
         prev_t = -math.inf

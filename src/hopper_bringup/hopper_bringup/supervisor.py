@@ -23,7 +23,8 @@ from hopper_ros.node_util import FORCED_EXIT, TEARDOWN_ALARM
 
 from .graph import NodeSpec
 
-CLEAN_EXITS = (0, -signal.SIGINT, FORCED_EXIT, TEARDOWN_ALARM)
+FORCED_EXITS = (FORCED_EXIT, TEARDOWN_ALARM)  # ended by a backstop after the run: reported
+CLEAN_EXITS = (0, -signal.SIGINT, *FORCED_EXITS)
 ESSENTIAL = ("robot", "recorder", "board")  # their end decides the robot's state and the bag
 
 
@@ -146,7 +147,7 @@ class Supervisor:
         forced = sorted(
             r
             for r, c in self.codes.items()
-            if c in (FORCED_EXIT, TEARDOWN_ALARM) or (c == "killed" and r not in ESSENTIAL)
+            if c in FORCED_EXITS or (c == "killed" and r not in ESSENTIAL)
         )
         if forced:
             print(f"warning: forced exit at shutdown: {forced}", file=sys.stderr)
