@@ -49,7 +49,7 @@ IU, IS, I1 = 6, 7, 8  # indices of u, du/dt and the constant 1
 CHUNK = 64  # grid steps propagated at once
 TAYLOR_TERMS = kernel.NTAY
 CACHE_LENGTHS = 16  # step lengths whose exponential tables a flow keeps
-MAX_RHO_H = 0.5  # largest spectral radius * step; keeps the Taylor series exact to 1e-20
+MAX_RHO_H = kernel.MAX_RHO_H  # spectral radius * longest step: the series exact to 1e-20
 
 
 @dataclass

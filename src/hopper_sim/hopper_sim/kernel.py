@@ -31,10 +31,19 @@ from numba import njit, prange
 # and dot products are chains of them); nothing else of fast math: no reassociation, and NaN
 # and infinities keep their meaning (the kernel uses NaN as "none").
 FMA = {"contract"}
+# No reference counts inside the kernel: its caller owns every array for the whole call, and
+# each count is an atomic operation on a table that the threads of a batch share (measured: a
+# fifth of a hop's time). So nothing in it allocates; run_batch, which does, keeps them.
+COMPILED = {"cache": True, "fastmath": FMA, "_nrt": False}
 
 NX = 9
 IU, IS = 6, 7
 NTAY = 20
+MAX_RHO_H = 0.5  # spectral radius rho times the longest Taylor step (HMAX)
+# Terms of the Taylor series for a step tau: the fewest m with (rho tau)^m / m! < 1e-20, what
+# the longest step gets from its NTAY terms with a margin; a period of 1 ms needs 11 to 14.
+TAYLOR_TOL = 1e-20
+TERMS_X = tuple((TAYLOR_TOL * math.factorial(m)) ** (1.0 / m) for m in range(1, NTAY))
 APEX = 6
 OK, FULL, STALL = 0, 2, 3
 
@@ -67,18 +76,16 @@ OK, FULL, STALL = 0, 2, 3
 N_FIELDS = 23
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _dot4(A, n, d, g, X):
-    """Row g of domain d of robot n of a stacked (robots, 6, rows, NX) table, times X.
-    Indexing in place, not through a view: a view of a table every robot shares would count
-    a reference on it, an atomic operation the threads of a batch contend for."""
+    """Row g of domain d of robot n of a stacked (robots, 6, rows, NX) table, times X."""
     s = 0.0
     for j in range(NX):
         s += A[n, d, g, j] * X[j]
     return s
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _matvec(A, n, d, X, out):
     """The (robots, 6, NX, NX) table's matrix of robot n, domain d, times X: the rows of
     q and q'; u, du/dt and 1 move as their own equations say (du/dt constant)."""
@@ -90,15 +97,26 @@ def _matvec(A, n, d, X, out):
     out[IU], out[IS], out[8] = X[IU] + A[n, d, IU, IS] * X[IS], X[IS], X[8]
 
 
-@njit(cache=True, fastmath=FMA)
-def _state_at(tay, n, d, X, tau, out):
-    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X (``tay``: the
-    stacked Taylor matrices); u, du/dt and 1 as their own equations say."""
+@njit(**COMPILED, inline="always")
+def _terms(hm, tau):
+    """Taylor terms that make a step of tau [s] exact (``hm``: the domain's HMAX)."""
+    x = MAX_RHO_H * tau / hm  # rho tau
+    for m in range(NTAY - 1):
+        if x <= TERMS_X[m]:
+            return m + 1
+    return NTAY
+
+
+@njit(**COMPILED)
+def _state_at(tay, n, d, X, tau, out, nt):
+    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X over the first
+    ``nt`` terms (:func:`_terms`; ``tay``: the stacked Taylor matrices); u, du/dt and 1 as
+    their own equations say."""
     # six independent sums (not one dot product after another): the adds do not wait on
     # each other
     o0 = o1 = o2 = o3 = o4 = o5 = 0.0
     p = 1.0
-    for m in range(NTAY):
+    for m in range(nt):
         for j in range(NX):
             x = p * X[j]
             o0 += tay[n, d, m, 0, j] * x
@@ -112,48 +130,66 @@ def _state_at(tay, n, d, X, tau, out):
     out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
 
 
-@njit(cache=True, fastmath=FMA)
-def _coef(grt, n, d, g, X, out):
-    """Taylor coefficients of guard g of domain d of robot n at X."""
+@njit(**COMPILED)
+def _coef(grt, n, d, g, X, out, nt):
+    """Taylor coefficients of guard g of domain d of robot n at X, the first ``nt`` of
+    them (the rest zero)."""
     for m in range(NTAY):
         out[m] = 0.0
     for j in range(NX):  # the coefficients accumulate side by side
         x = X[j]
-        for m in range(NTAY):
+        for m in range(nt):
             out[m] += grt[n, d, g, m, j] * x
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED, inline="always")
+def _degree(c, n0):
+    """The highest m >= n0 with c[m] != 0 (n0 if none): where Horner's rule starts."""
+    top = NTAY - 1
+    while top > n0 and c[top] == 0.0:
+        top -= 1
+    return top
+
+
+@njit(**COMPILED)
 def _root(c, n0, lo, hi):
     """Root in [lo, hi] of the polynomial c[n0:] with p(lo) > 0 >= p(hi): Newton safeguarded
     by bisection (hybrid._root)."""
     tau = hi
+    top = _degree(c, n0)
     for _ in range(60):
-        f, df = c[NTAY - 1], 0.0
-        for m in range(NTAY - 2, n0 - 1, -1):
+        f, df = c[top], 0.0
+        for m in range(top - 1, n0 - 1, -1):
             df = df * tau + f
             f = f * tau + c[m]
+        if f == 0.0:
+            return tau
         if f > 0:
             lo = tau
         else:
             hi = tau
         tau_n = tau - f / df if df != 0 else 0.5 * (lo + hi)
+        # Converged before the bracket's test: a step that rounds to nothing lands on the
+        # bracket's end, and bisecting from there would start the search over.
+        if abs(tau_n - tau) < 1e-15:
+            return tau_n
         if not lo < tau_n < hi:
             tau_n = 0.5 * (lo + hi)
-        if abs(tau_n - tau) < 1e-15 or hi - lo < 1e-15:
+        if hi - lo < 1e-15:
             return tau_n
         tau = tau_n
     return tau
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _first_nonpositive(c, n0, h):
     """The first of the 32 points h i / 32 (i = 1..32) where the polynomial c[n0:] is <= 0
     (0 if none). Four points at a time: four Horner chains side by side."""
+    top = _degree(c, n0)
     for i in range(1, 33, 4):
         t0, t1, t2, t3 = h * i / 32.0, h * (i + 1) / 32.0, h * (i + 2) / 32.0, h * (i + 3) / 32.0
         f0 = f1 = f2 = f3 = 0.0
-        for m in range(NTAY - 1, n0 - 1, -1):
+        for m in range(top, n0 - 1, -1):
             cm = c[m]
             f0 = f0 * t0 + cm
             f1 = f1 * t1 + cm
@@ -170,7 +206,7 @@ def _first_nonpositive(c, n0, h):
     return 0
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _scan_root(c, n0, h):
     """First root after a sign change on 32 points of (0, h] (-1 if none)."""
     i = _first_nonpositive(c, n0, h)
@@ -179,7 +215,7 @@ def _scan_root(c, n0, h):
     return _root(c, n0, h * (i - 1) / 32.0, h * i / 32.0)
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _reentry(c, h, zero):
     """hybrid._reentry: 0 if the guard turns negative at once, the first return to zero in
     (0, h] after it turned positive, -1 if it stays positive."""
@@ -200,7 +236,7 @@ def _reentry(c, h, zero):
     return _root(c, j, h * (i - 1) / 32.0, h * i / 32.0)
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _hermite_dip(g0, g1, d0, d1, h):
     """Whether the cubic Hermite interpolant of a positive guard dips to <= 0 inside."""
     c = d0 * h
@@ -220,29 +256,28 @@ def _hermite_dip(g0, g1, d0, d1, h):
     return False
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _closed_twice(chat, c):
     """Whether contact c closed and released twice at this instant (``chat``: 4 bits each)."""
     return (chat >> (4 * c)) & 15 >= 2
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _contact_of(kind):
     if kind < 0 or kind == APEX:
         return -1
     return kind % 3
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
-    accelerate apart. (A call passes the six tables it reads, not all of them: each array
-    passed counts a reference on entry and on exit.)"""
+    accelerate apart."""
     return _domain_of(tb[CROW], tb[COFF], tb[M2D], tb[NACT], tb[LROWS], tb[GACC], n, X, tol)
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
     """:func:`_consistent_domain` on its tables."""
     nc, cand = 0, 0  # the candidates, 2 bits each, in the model's order
@@ -280,7 +315,7 @@ def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
     return m2d[n, mask]
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _kinetic(M, X):
     e = 0.0
     for i in range(3):
@@ -289,7 +324,7 @@ def _kinetic(M, X):
     return e
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
     n = ist[4]
     if n < len(rec_t):
@@ -301,7 +336,7 @@ def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
         ist[4] = n + 1
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """Apply the event of guard g of the current domain at Xev (time fs[0])."""
     d0 = ist[0]
@@ -317,20 +352,20 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         i = tb[CPROJ][n, c]
         gap = tb[CROW][n, c, 0] * X[0] + tb[CROW][n, c, 1] * X[1] + tb[CROW][n, c, 2] * X[2]
         X[i] -= (gap + tb[COFF][n, c]) / tb[CROW][n, c, i]
-        active = np.empty(3, np.int64)
+        active = 0  # the contacts in the Jacobian's order, 2 bits each
         na = 0
         for k in range(tb[NACT][n, d0 - 1]):
-            active[na] = tb[CORDER][n, d0 - 1, k]
+            active |= tb[CORDER][n, d0 - 1, k] << (2 * na)
             na += 1
-        active[na] = c
+        active |= c << (2 * na)
         na += 1
         while True:
             mask = 0
             for k in range(na):
-                mask |= 1 << active[k]
+                mask |= 1 << ((active >> (2 * k)) & 3)
             bad = -1
             for k in range(na):
-                a = active[k]
+                a = (active >> (2 * k)) & 3
                 lam = (
                     tb[IMP][n, mask, a, 0] * X[3]
                     + tb[IMP][n, mask, a, 1] * X[4]
@@ -341,8 +376,8 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
                     break
             if bad < 0:
                 break
-            for k in range(bad, na - 1):
-                active[k] = active[k + 1]
+            low = active & ((1 << (2 * bad)) - 1)  # drop entry ``bad``
+            active = low | ((active >> (2 * (bad + 1))) << (2 * bad))
             na -= 1
         e0 = _kinetic(tb[MASS][n], X)
         dp = tb[M2D][n, mask] - 1
@@ -385,7 +420,7 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, after)
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """A contact closed at rest: the domain changes, the state does not (no impact)."""
     d0 = ist[0]
@@ -406,7 +441,7 @@ def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     ist[3] = kind
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work):
     """hybrid.HybridSimulator._segment for one held force over ``length`` [s]."""
     d = ist[0] - 1
@@ -463,11 +498,12 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     Xs, Xe, Xv = work[0], work[1], work[2]
     E = tb[E_SUB] if split and full else tb[E_FULL]
     cached = full  # the period's exponential (or its substep); else the Taylor series
+    nt = _terms(hm, h)  # for the step and for any root in it
     for k in range(K):
         if cached:
             _matvec(E, n, d, Xs, Xe)
         else:
-            _state_at(tb[TAY], n, d, Xs, h, Xe)
+            _state_at(tb[TAY], n, d, Xs, h, Xe, nt)
         cross = 0  # bit g: guard g may cross in this step
         for g in range(ng):
             kind, tol = GK_[n, d, g], TOL[n, d, g]
@@ -484,7 +520,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
                     if Ds < 0 and De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
                         cross |= 1 << g
             elif k == 0 and abs(Gs) <= tol and kind != APEX:
-                _coef(tb[GRT], n, d, g, Xs, coef)
+                _coef(tb[GRT], n, d, g, Xs, coef, nt)
                 tau = _reentry(coef, h, tol)
                 if tau >= 0 and not (tau == 0.0 and _closed_twice(chat, _contact_of(kind))):
                     reentry[g] = tau
@@ -507,7 +543,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             if not (cross >> g) & 1:
                 continue
             Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
-            _coef(tb[GRT], n, d, g, Xs, coef)
+            _coef(tb[GRT], n, d, g, Xs, coef, nt)
             if k == 0 and reentry[g] > -2.0:
                 tau = reentry[g]
             elif Gs <= 0:
@@ -527,7 +563,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             if record:
                 _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
             return OK
-        _state_at(tb[TAY], n, d, Xs, best_tau, Xv)
+        _state_at(tb[TAY], n, d, Xs, best_tau, Xv, _terms(hm, best_tau))
         fs[0] += best_tau
         _fire(tb, n, best_g, Xv, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
         return OK
@@ -563,7 +599,7 @@ def hot_table(tb):
     return hot
 
 
-@njit(cache=True, fastmath=FMA, inline="always")
+@njit(**COMPILED, inline="always")
 def _hot_dot(hot, n, d, off, X):
     s = 0.0
     for j in range(6):
@@ -571,7 +607,7 @@ def _hot_dot(hot, n, d, off, X):
     return s + hot[n, d, off + 6] * X[IU] + hot[n, d, off + 7]
 
 
-@njit(cache=True, fastmath=FMA, inline="always")  # a call would count references on every argument
+@njit(**COMPILED, inline="always")  # the common case: no call
 def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     """One full period with nothing near a guard: a single exponential (HybridSimulator.
     _fast_period)."""
@@ -602,7 +638,7 @@ def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     return True
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """One period of held force ``u`` [N] (HybridSimulator.advance); stops early at the
     ``max_apex``-th apex (-1: never). Returns OK or STALL. ``hot``: :func:`hot_table`."""
@@ -613,7 +649,7 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
     return _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex)
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """The period of :func:`advance` that the fast period did not take: segment by segment
     to its end, through its events."""
@@ -640,7 +676,7 @@ def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work
     return OK
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex):
     """Periods of held forces (``forces[k]`` on the k-th period from now) of robot 0 of the
     tables, recording grid points and both sides of events; stops at the ``max_apex``-th
@@ -668,14 +704,14 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
     return OK
 
 
-@njit(cache=True, fastmath=FMA)
+@njit(**COMPILED)
 def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex,
                apex_z):  # fmt: skip
     """Robot n of a batch through its held forces ``forces[n]``, period by period: the fast
     period where it applies, else the event path. One robot at a time keeps its tables in
     the cache."""
     nf = forces.shape[1]
-    Xe = work[1]  # taken once: a view made in the loop would count a reference each time
+    Xe = work[1]
     for k in range(nf):
         if max_apex >= 0 and ist[2] >= max_apex:
             break

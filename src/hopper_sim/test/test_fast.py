@@ -1,13 +1,16 @@
 """The compiled kernel against the Python integrator it mirrors: the same events at the same
 times and the same states, for whole runs, for the node's period-by-period stepping and for a
-batch of robots with different parameters."""
+batch of robots with different parameters; the kernel's truncated Taylor steps."""
+
+import math
 
 import numpy as np
 import pytest
 
 from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
-from hopper_sim.fast import FastSimulator, simulate_batch
+from hopper_sim import kernel
+from hopper_sim.fast import FastSimulator, simulate_batch, tables
 from hopper_sim.hybrid import HybridSimulator, ZeroOrderHold, apex_state
 
 PERIOD = 1e-3
@@ -79,3 +82,26 @@ def test_a_batch_of_different_robots_equals_each_run_alone():
         assert apex_z[i, 0] == pytest.approx(apex.x_minus[0], abs=1e-9)
         np.testing.assert_allclose(x[i], ref.x[-1], atol=1e-9)
         assert hops[i] == sim.hops >= 1 and domain[i] == int(apex.domain_after)
+
+
+@pytest.mark.parametrize("name", ["double", "single"])
+def test_the_taylor_terms_of_a_step_keep_the_series_exact(name):
+    """A step takes only the Taylor terms its length needs (fewer than all for a period) and
+    lands where the whole series does, in every domain."""
+    tb = tables(HopperModel(default_params(name)), PERIOD)
+    rng = np.random.default_rng(3)
+    out_part, out_full = np.zeros(kernel.NX), np.zeros(kernel.NX)
+    tay = tb[kernel.TAY][None]
+    for d in range(6):
+        hm = tb[kernel.HMAX][d]
+        assert kernel._terms(hm, PERIOD) < kernel.NTAY
+        for tau in (1e-7, 1e-4, PERIOD, hm):
+            nt = kernel._terms(hm, tau)
+            rho_tau = kernel.MAX_RHO_H * tau / hm
+            assert rho_tau**nt / math.factorial(nt) < kernel.TAYLOR_TOL
+            for _ in range(20):
+                X = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 2, 3), rng.normal(0, 200), 0, 1]
+                kernel._state_at(tay, 0, d, X, tau, out_part, nt)
+                kernel._state_at(tay, 0, d, X, tau, out_full, kernel.NTAY)
+                scale = np.abs(out_full[:6]).max()
+                np.testing.assert_allclose(out_part[:6], out_full[:6], rtol=0, atol=1e-15 * scale)
