@@ -269,17 +269,12 @@ def _contact_of(kind):
     return kind % 3
 
 
-@njit(**COMPILED, inline="always")
+@njit(**COMPILED)
 def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
     accelerate apart."""
-    return _domain_of(tb[CROW], tb[COFF], tb[M2D], tb[NACT], tb[LROWS], tb[GACC], n, X, tol)
-
-
-@njit(**COMPILED)
-def _domain_of(cr, co, m2d, nact, lrows, gacc, n, X, tol):
-    """:func:`_consistent_domain` on its tables."""
+    cr, co, m2d, nact, lrows, gacc = tb[CROW], tb[COFF], tb[M2D], tb[NACT], tb[LROWS], tb[GACC]
     nc, cand = 0, 0  # the candidates, 2 bits each, in the model's order
     for c in (1, 2, 0):  # stop, bottom, ground
         gap = cr[n, c, 0] * X[0] + cr[n, c, 1] * X[1] + cr[n, c, 2] * X[2] + co[n, c]
