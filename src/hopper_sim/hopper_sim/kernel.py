@@ -25,7 +25,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
 from numba import njit, prange
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 # LLVM may fuse a multiply and an add into one instruction with one rounding (the Taylor sums
 # and dot products are chains of them); nothing else of fast math: no reassociation, and NaN
@@ -59,7 +62,7 @@ OK, FULL, STALL = 0, 2, 3
     GR,  # (6, 4, 9) guard rows
     GRD,  # (6, 4, 9) their time derivatives
     GRDD,  # (6, 4, 9) second derivatives
-    GRT,  # (6, 4, 20, 9) guard Taylor rows
+    GRT,  # (6, 4, 9, 20) guard Taylor rows, by column of X
     GTOL,  # (6, 4) zero tolerance per guard
     CORDER,  # (6, 2) active contacts of a domain, in its Jacobian's order (-1 pad)
     NACT,  # (6,) number of active contacts
@@ -136,10 +139,10 @@ def _coef(grt, n, d, g, X, out, nt):
     them (the rest zero)."""
     for m in range(NTAY):
         out[m] = 0.0
-    for j in range(NX):  # the coefficients accumulate side by side
+    for j in range(NX):  # the coefficients accumulate side by side: a loop of vector FMAs
         x = X[j]
         for m in range(nt):
-            out[m] += grt[n, d, g, m, j] * x
+            out[m] += grt[n, d, g, j, m] * x
 
 
 @njit(**COMPILED, inline="always")
@@ -699,54 +702,180 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
     return OK
 
 
+# The batch advances LANES robots side by side, each in one lane of a vector: the fast period
+# of all of them is one pass of LANES-wide multiply-adds (eight doubles: one AVX-512 register,
+# two AVX2 ones). A lane whose period meets a guard leaves the vector for that period and takes
+# the scalar event path, as the robot alone would; the other lanes are not held up.
+LANES = 8
+# The lane buffer: rows of LANES values, row r of lane l at r * LANES + l: each lane's hot row
+# of its current domain, its state X, the state after the period, its force, and a flag (1: the
+# lane is live and may take the fast period).
+L_X, L_XE, L_U, L_OK = HOT_WIDTH, HOT_WIDTH + NX, HOT_WIDTH + 2 * NX, HOT_WIDTH + 2 * NX + 1
+LANE_ROWS = L_OK + 1
+
+
+@intrinsic
+def _lane_periods(typingctx, buf):
+    """The fast period (:func:`_fast_period`) of every lane of the lane buffer at once, in
+    LANES-wide vector instructions and in the scalar period's order of operations, so that a
+    lane ends bit for bit where the robot alone would. Rows L_XE get the state after the
+    period; row L_OK keeps its 1 where no guard is near and gets 0 where the lane must take
+    the scalar path. Written as LLVM vector code: numba leaves LLVM's superword vectorizer
+    off, and its loop vectorizer does not take a loop body this large."""
+
+    def codegen(context, builder, sig, args):
+        base = context.make_array(sig.args[0])(context, builder, args[0]).data
+        vt = ir.VectorType(ir.DoubleType(), LANES)
+        fma = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(vt, [vt] * 3), f"llvm.fma.v{LANES}f64"
+        )
+        zero = ir.Constant(vt, [0.0] * LANES)
+
+        def row(r):
+            at = builder.gep(base, [ir.Constant(ir.IntType(64), r * LANES)])
+            return builder.bitcast(at, vt.as_pointer())
+
+        def load(r):
+            return builder.load(row(r), align=8)
+
+        def dot(o, x, u):  # _hot_dot: the hot row at o times (q, q', u, 1), in its order
+            s = zero
+            for j in range(6):
+                s = builder.call(fma, [load(o + j), x[j], s])
+            return builder.fadd(builder.call(fma, [load(o + 6), u, s]), load(o + 7))
+
+        def less(a, b):
+            return builder.fcmp_ordered("<", a, b)
+
+        x = [load(L_X + j) for j in range(6)]
+        u = load(L_U)
+        xe = [dot(H_E + 8 * i, x, u) for i in range(6)]
+        live = load(L_OK)
+        ok = builder.fcmp_ordered("!=", live, zero)
+        apex = ir.Constant(vt, [float(APEX)] * LANES)
+        for g in range(4):  # a missing guard is the constant 1: it always passes
+            gs, ge = dot(H_R + 8 * g, x, u), dot(H_R + 8 * g, xe, u)
+            ds, de = dot(H_RD + 8 * g, x, u), dot(H_RD + 8 * g, xe, u)
+            tol = load(H_TOL + g)
+            falling = builder.and_(
+                builder.fcmp_ordered("==", load(H_K + g), apex), less(gs, builder.fneg(tol))
+            )
+            clear = builder.and_(less(tol, gs), less(zero, ge))
+            dip = builder.and_(less(ds, zero), less(zero, de))  # the interpolant may dip
+            ok = builder.and_(ok, builder.or_(falling, builder.and_(clear, builder.not_(dip))))
+        for i in range(6):
+            builder.store(xe[i], row(L_XE + i), align=8)
+        builder.store(builder.select(ok, live, zero), row(L_OK), align=8)
+        return context.get_dummy_value()
+
+    return types.void(buf), codegen
+
+
 @njit(**COMPILED)
-def _run_robot(tb, hot, n, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex,
-               apex_z):  # fmt: skip
-    """Robot n of a batch through its held forces ``forces[n]``, period by period: the fast
-    period where it applies, else the event path. One robot at a time keeps its tables in
-    the cache."""
+def _load_lane(hots, n, B, lane, Xn, d):
+    """Robot n (state ``Xn``, domain d, 1..6) into a lane: its hot row and its state."""
+    for r in range(HOT_WIDTH):
+        B[r * LANES + lane] = hots[n, d - 1, r]
+    for i in range(NX):
+        B[(L_X + i) * LANES + lane] = Xn[i]
+
+
+@njit(**COMPILED, inline="always")
+def _done(ists, n, k, nf, max_apex, status):
+    return k >= nf or (max_apex >= 0 and ists[n, 2] >= max_apex) or status[n] != OK
+
+
+@njit(**COMPILED)
+def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B, robot,
+               k_next, rt, rc, ev_f, ev_i, rec, work):  # fmt: skip
+    """Robots lo..hi-1 of a batch through their held forces ``forces[n]``, LANES at a time.
+    Each period: the vector fast period of every lane, then the scalar path (the fast period's
+    exact test, else the event path) for the lanes it did not take. A lane whose robot is done
+    (its forces, or ``max_apex`` apexes) takes the next one. ``robot[l]``: robot of lane l (-1:
+    none); ``k_next[l]``: its next period; ``rt``, ``rc``: each lane's chatter memory."""
     nf = forces.shape[1]
-    Xe = work[1]
-    for k in range(nf):
-        if max_apex >= 0 and ist[2] >= max_apex:
-            break
-        u = forces[n, k]
-        if _fast_period(hot, n, u, h, X, fs, ist, Xe):
-            continue
-        na = ist[2]
-        ist[5] = 0
-        s = _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, max_apex)
-        if ist[2] > na and na < apex_z.shape[1]:
-            for e in range(ist[5]):
-                if ev_i[e, 0] == APEX:
-                    apex_z[n, na] = ev_f[e, 2]
-        if s != OK:
-            return s
-    return OK
+    nxt = lo
+    for lane in range(LANES):
+        robot[lane] = -1
+    while True:
+        live = 0
+        for lane in range(LANES):
+            n = robot[lane]
+            while True:
+                if n >= 0 and _done(ists, n, k_next[lane], nf, max_apex, status):
+                    for i in range(NX):
+                        Xs[n, i] = B[(L_X + i) * LANES + lane]
+                    n = -1
+                if n >= 0 or nxt >= hi:
+                    break
+                n = nxt
+                nxt += 1
+                k_next[lane] = 0
+                if ists[n, 0] == 0:
+                    ists[n, 0] = _consistent_domain(tbs, n, Xs[n], 1e-9)
+                _load_lane(hots, n, B, lane, Xs[n], ists[n, 0])
+                for i in range(4):
+                    rt[lane, i], rc[lane, i] = np.nan, -1
+            robot[lane] = n
+            B[L_OK * LANES + lane] = 0.0
+            if n >= 0:
+                live += 1
+                B[L_U * LANES + lane] = forces[n, k_next[lane]]
+                if ists[n, 3] == -1:
+                    B[L_OK * LANES + lane] = 1.0
+        if live == 0:
+            return
+        _lane_periods(B)
+        for lane in range(LANES):
+            n = robot[lane]
+            if n < 0:
+                continue
+            k_next[lane] += 1
+            u = B[L_U * LANES + lane]
+            if B[L_OK * LANES + lane] != 0.0:  # as _fast_period leaves X
+                for i in range(6):
+                    B[(L_X + i) * LANES + lane] = B[(L_XE + i) * LANES + lane]
+                B[(L_X + IU) * LANES + lane] = u
+                B[(L_X + IS) * LANES + lane] = 0.0
+                B[(L_X + 8) * LANES + lane] = 1.0
+                fss[n, 0] += h
+                continue
+            X, fs, ist = Xs[n], fss[n], ists[n]
+            for i in range(NX):
+                X[i] = B[(L_X + i) * LANES + lane]
+            if not _fast_period(hots, n, u, h, X, fs, ist, work[1]):
+                na = ist[2]
+                ist[5] = 0
+                s = _event_period(tbs, n, u, h, X, fs, ist, rt[lane], rc[lane], ev_f, ev_i, rec,
+                                  False, work, max_apex)  # fmt: skip
+                if ist[2] > na and na < apex_z.shape[1]:
+                    for e in range(ist[5]):
+                        if ev_i[e, 0] == APEX:
+                            apex_z[n, na] = ev_f[e, 2]
+                status[n] = s
+            _load_lane(hots, n, B, lane, X, ist[0])
 
 
 @njit(cache=True, fastmath=FMA, parallel=True)
 def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
     """N robots (tables and hot tables stacked along axis 0), each with its own held forces
     ``forces[n, k]`` in period k; no recording; ``blocks`` blocks of robots run in
-    parallel. ``apex_z[n, j]`` gets the body height at the j-th apex. Returns the status of
-    each robot (OK or STALL). A robot whose domain is 0 starts in its state's consistent
-    domain (no impact pending)."""
+    parallel, each LANES robots side by side (:func:`_run_lanes`). ``apex_z[n, j]`` gets the
+    body height at the j-th apex. Returns the status of each robot (OK or STALL). A robot
+    whose domain is 0 starts in its state's consistent domain (no impact pending)."""
     N = Xs.shape[0]
     status = np.zeros(N, np.int64)
     for b in prange(blocks):
-        lo, hi = b * N // blocks, (b + 1) * N // blocks
-        rt = np.full(4, np.nan)
-        rc = np.full(4, -1, np.int64)
+        B = np.zeros(LANE_ROWS * LANES)
+        robot = np.empty(LANES, np.int64)
+        k_next = np.empty(LANES, np.int64)
+        rt = np.empty((LANES, 4))
+        rc = np.empty((LANES, 4), np.int64)
         ev_f = np.empty((8, 14))
         ev_i = np.empty((8, 4), np.int64)
         rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
         work = np.empty((5, NTAY))
-        for n in range(lo, hi):
-            rt[:] = np.nan
-            rc[:] = -1
-            if ists[n, 0] == 0:
-                ists[n, 0] = _consistent_domain(tbs, n, Xs[n], 1e-9)
-            status[n] = _run_robot(tbs, hots, n, forces, h, Xs[n], fss[n], ists[n], rt, rc,
-                                   ev_f, ev_i, rec, work, max_apex, apex_z)  # fmt: skip
+        lo, hi = b * N // blocks, (b + 1) * N // blocks
+        _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B,
+                   robot, k_next, rt, rc, ev_f, ev_i, rec, work)  # fmt: skip
     return status

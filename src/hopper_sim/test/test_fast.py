@@ -1,6 +1,7 @@
 """The compiled kernel against the Python integrator it mirrors: the same events at the same
 times and the same states, for whole runs, for the node's period-by-period stepping and for a
-batch of robots with different parameters; the kernel's truncated Taylor steps."""
+batch of robots with different parameters (bit for bit the scalar kernel); the kernel's
+truncated Taylor steps."""
 
 import math
 
@@ -82,6 +83,32 @@ def test_a_batch_of_different_robots_equals_each_run_alone():
         assert apex_z[i, 0] == pytest.approx(apex.x_minus[0], abs=1e-9)
         np.testing.assert_allclose(x[i], ref.x[-1], atol=1e-9)
         assert hops[i] == sim.hops >= 1 and domain[i] == int(apex.domain_after)
+
+
+def test_the_batch_lanes_end_bit_for_bit_where_each_robot_alone_does():
+    """More robots than a block has lanes, each its own parameters and forces, over several
+    hops: the vector fast period and the lanes refilling as robots finish change no bit of
+    what the scalar kernel gives each robot alone."""
+    rng = np.random.default_rng(5)
+    base = default_params("double")
+    names = ("k_p", "k_s", "c_b", "c_p", "c_s", "m_body", "m_mover", "m_foot")
+    models = [
+        HopperModel(base.replace(**{k: getattr(base, k) * rng.uniform(0.9, 1.1) for k in names}))
+        for _ in range(2 * kernel.LANES + 3)
+    ]
+    models[4] = HopperModel(default_params("single"))
+    x0s = [apex_state(m, rng.uniform(0.2, 0.4)) for m in models]
+    forces = np.array([pulses(1500, 10 + i) for i in range(len(models))])
+    max_apex = 2
+    x, t, domain, hops, apex_z, status = simulate_batch(models, x0s, forces, PERIOD, max_apex)
+    assert (status == 0).all()
+    for i, m in enumerate(models):
+        alone = FastSimulator(m, x0s[i])
+        alone.run(ZeroOrderHold(forces[i], PERIOD), 1.5, max_apex=max_apex)
+        apexes = [e.x_minus[0] for e in alone.events if e.kind == "apex"]
+        assert len(apexes) == max_apex
+        assert t[i] == alone.t and (x[i] == alone.x).all()
+        assert list(apex_z[i]) == apexes and hops[i] == alone.hops
 
 
 @pytest.mark.parametrize("name", ["double", "single"])
