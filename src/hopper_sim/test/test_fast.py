@@ -109,6 +109,7 @@ def test_the_batch_lanes_end_bit_for_bit_where_each_robot_alone_does():
         assert len(apexes) == max_apex
         assert t[i] == alone.t and (x[i] == alone.x).all()
         assert list(apex_z[i]) == apexes and hops[i] == alone.hops
+        assert domain[i] == alone.domain.value
 
 
 @pytest.mark.parametrize("name", ["double", "single"])
