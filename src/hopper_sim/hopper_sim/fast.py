@@ -52,7 +52,9 @@ def tables(model: HopperModel, period: float, flows=None) -> tuple:
     e_full = np.zeros((6, NX, NX))
     e_sub = np.zeros((6, NX, NX))
     msub = np.zeros(6, np.int64)
-    tay = np.zeros((6, kernel.NTAY, 6, NX))  # the rows of q and q' (u, du/dt, 1 move alone)
+    # per term and column of X, the column's entries in the rows of q and q' (u, du/dt and 1
+    # move alone)
+    tay = np.zeros((6, kernel.NTAY, NX, 6))
     hmax = np.zeros(6)
     ng = np.zeros(6, np.int64)
     gk = np.full((6, 4), -1, np.int64)
@@ -73,7 +75,7 @@ def tables(model: HopperModel, period: float, flows=None) -> tuple:
         m = max(1, math.ceil(period / hmax[i] - 1e-9)) if period > hmax[i] * (1 + 1e-12) else 1
         msub[i] = m
         e_sub[i] = e_full[i] if m == 1 else scipy.linalg.expm(f.A_bar * (period / m))
-        tay[i] = f.T[:, :6]
+        tay[i] = f.T[:, :6].transpose(0, 2, 1)
         n = len(f.kinds)
         ng[i] = n
         gk[i, :n] = [KIND_CODE[k] for k in f.kinds]

@@ -55,7 +55,7 @@ OK, FULL, STALL = 0, 2, 3
     E_FULL,  # (6, 9, 9) expm(A_bar h) of the period h
     E_SUB,  # (6, 9, 9) expm(A_bar h / msub)
     MSUB,  # (6,) substeps of a period within the Taylor range
-    TAY,  # (6, 20, 6, 9) Taylor matrices A_bar^m / m!, their rows of q and q'
+    TAY,  # (6, 20, 9, 6) Taylor matrices A_bar^m / m!: per column of X, its rows of q and q'
     HMAX,  # (6,) longest step of the Taylor range [s]
     NG,  # (6,) guards per domain
     GK,  # (6, 4) guard kinds
@@ -110,26 +110,75 @@ def _terms(hm, tau):
     return NTAY
 
 
+def _vector_of(builder, value, vt):
+    """A vector with ``value`` in every lane."""
+    v = ir.Constant(vt, ir.Undefined)
+    for lane in range(vt.count):
+        v = builder.insert_element(v, value, ir.IntType(32)(lane))
+    return v
+
+
+def _vector_fma(builder, vt):
+    return cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(vt, [vt] * 3), f"llvm.fma.v{vt.count}f64"
+    )
+
+
+@intrinsic
+def _taylor_sum(typingctx, tay, n, d, X, tau, nt, out):
+    """out[:6] = sum over the first ``nt`` terms m of tau^m T_m X, in vector instructions:
+    a column of T_m in two vectors (the rows of q and q'[0], and q'[1:]), the terms summed by
+    Horner's rule in tau, highest first, so that the term sums do not wait on each other."""
+
+    def codegen(context, builder, sig, args):
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        parts = ((0, ir.VectorType(ir.DoubleType(), 4)), (4, ir.VectorType(ir.DoubleType(), 2)))
+        tay_a = context.make_array(sig.args[0])(context, builder, args[0])
+        base = cgutils.get_item_pointer(
+            context, builder, sig.args[0], tay_a, [args[1], args[2], i64(0), i64(0), i64(0)]
+        )
+        x_a = context.make_array(sig.args[3])(context, builder, args[3])
+        xj = [
+            builder.load(cgutils.get_item_pointer(context, builder, sig.args[3], x_a, [i64(j)]))
+            for j in range(NX)
+        ]
+        out_a = context.make_array(sig.args[6])(context, builder, args[6])
+        acc = {}
+        for first, vt in parts:
+            acc[first] = cgutils.alloca_once_value(builder, ir.Constant(vt, [0.0] * vt.count))
+        with cgutils.for_range(builder, args[5]) as loop:
+            m = builder.sub(builder.sub(args[5], i64(1)), loop.index)  # nt - 1 down to 0
+            term = builder.gep(base, [builder.mul(m, i64(NX * 6))])
+            for first, vt in parts:
+                fma = _vector_fma(builder, vt)
+                s = ir.Constant(vt, [0.0] * vt.count)
+                for j in range(NX):
+                    col = builder.bitcast(builder.gep(term, [i64(6 * j + first)]), vt.as_pointer())
+                    s = builder.call(
+                        fma, [builder.load(col, align=8), _vector_of(builder, xj[j], vt), s]
+                    )
+                total = builder.call(
+                    fma, [builder.load(acc[first]), _vector_of(builder, args[4], vt), s]
+                )
+                builder.store(total, acc[first])
+        for first, vt in parts:
+            total = builder.load(acc[first])
+            for i in range(vt.count):
+                at = cgutils.get_item_pointer(
+                    context, builder, sig.args[6], out_a, [i64(first + i)]
+                )
+                builder.store(builder.extract_element(total, i32(i)), at)
+        return context.get_dummy_value()
+
+    return types.void(tay, n, d, X, tau, nt, out), codegen
+
+
 @njit(**COMPILED)
 def _state_at(tay, n, d, X, tau, out, nt):
     """Exact state after tau (within the Taylor range): sum_m tau^m T_m X over the first
     ``nt`` terms (:func:`_terms`; ``tay``: the stacked Taylor matrices); u, du/dt and 1 as
     their own equations say."""
-    # six independent sums (not one dot product after another): the adds do not wait on
-    # each other
-    o0 = o1 = o2 = o3 = o4 = o5 = 0.0
-    p = 1.0
-    for m in range(nt):
-        for j in range(NX):
-            x = p * X[j]
-            o0 += tay[n, d, m, 0, j] * x
-            o1 += tay[n, d, m, 1, j] * x
-            o2 += tay[n, d, m, 2, j] * x
-            o3 += tay[n, d, m, 3, j] * x
-            o4 += tay[n, d, m, 4, j] * x
-            o5 += tay[n, d, m, 5, j] * x
-        p *= tau
-    out[0], out[1], out[2], out[3], out[4], out[5] = o0, o1, o2, o3, o4, o5
+    _taylor_sum(tay, n, d, X, tau, nt, out)
     out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
 
 
@@ -708,28 +757,31 @@ def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_a
 # the scalar event path, as the robot alone would; the other lanes are not held up.
 LANES = 8
 # The lane buffer: rows of LANES values, row r of lane l at r * LANES + l: each lane's hot row
-# of its current domain, its state X, the state after the period, its force, and a flag (1: the
-# lane is live and may take the fast period).
-L_X, L_XE, L_U, L_OK = HOT_WIDTH, HOT_WIDTH + NX, HOT_WIDTH + 2 * NX, HOT_WIDTH + 2 * NX + 1
+# of its current domain, its state X, its time [s], its force [N], whether it may take the
+# vector fast period (0 or 1) and whether it took it.
+L_X = HOT_WIDTH
+L_T, L_U, L_VEC, L_OK = L_X + NX, L_X + NX + 1, L_X + NX + 2, L_X + NX + 3
 LANE_ROWS = L_OK + 1
 
 
 @intrinsic
-def _lane_periods(typingctx, buf):
+def _lane_periods(typingctx, buf, h):
     """The fast period (:func:`_fast_period`) of every lane of the lane buffer at once, in
     LANES-wide vector instructions and in the scalar period's order of operations, so that a
-    lane ends bit for bit where the robot alone would. Rows L_XE get the state after the
-    period; row L_OK keeps its 1 where no guard is near and gets 0 where the lane must take
-    the scalar path. Written as LLVM vector code: numba leaves LLVM's superword vectorizer
-    off, and its loop vectorizer does not take a loop body this large."""
+    lane ends bit for bit where the robot alone would. A lane with row L_VEC 1 and no guard
+    near takes the period (its X and time move on, L_OK gets 1); the others keep their state
+    and get L_OK 0. Written as LLVM vector code: numba leaves LLVM's superword vectorizer off,
+    and its loop vectorizer does not take a loop body this large."""
 
     def codegen(context, builder, sig, args):
         base = context.make_array(sig.args[0])(context, builder, args[0]).data
         vt = ir.VectorType(ir.DoubleType(), LANES)
-        fma = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(vt, [vt] * 3), f"llvm.fma.v{LANES}f64"
-        )
-        zero = ir.Constant(vt, [0.0] * LANES)
+        fma = _vector_fma(builder, vt)
+
+        def const(v):
+            return ir.Constant(vt, [float(v)] * LANES)
+
+        zero, one = const(0.0), const(1.0)
 
         def row(r):
             at = builder.gep(base, [ir.Constant(ir.IntType(64), r * LANES)])
@@ -747,102 +799,112 @@ def _lane_periods(typingctx, buf):
         def less(a, b):
             return builder.fcmp_ordered("<", a, b)
 
-        x = [load(L_X + j) for j in range(6)]
+        x = [load(L_X + j) for j in range(NX)]
         u = load(L_U)
         xe = [dot(H_E + 8 * i, x, u) for i in range(6)]
-        live = load(L_OK)
-        ok = builder.fcmp_ordered("!=", live, zero)
-        apex = ir.Constant(vt, [float(APEX)] * LANES)
+        ok = builder.fcmp_ordered("!=", load(L_VEC), zero)
         for g in range(4):  # a missing guard is the constant 1: it always passes
             gs, ge = dot(H_R + 8 * g, x, u), dot(H_R + 8 * g, xe, u)
             ds, de = dot(H_RD + 8 * g, x, u), dot(H_RD + 8 * g, xe, u)
             tol = load(H_TOL + g)
             falling = builder.and_(
-                builder.fcmp_ordered("==", load(H_K + g), apex), less(gs, builder.fneg(tol))
+                builder.fcmp_ordered("==", load(H_K + g), const(APEX)),
+                less(gs, builder.fneg(tol)),
             )
             clear = builder.and_(less(tol, gs), less(zero, ge))
             dip = builder.and_(less(ds, zero), less(zero, de))  # the interpolant may dip
             ok = builder.and_(ok, builder.or_(falling, builder.and_(clear, builder.not_(dip))))
-        for i in range(6):
-            builder.store(xe[i], row(L_XE + i), align=8)
-        builder.store(builder.select(ok, live, zero), row(L_OK), align=8)
+        after = [*xe, u, zero, one]  # X as _fast_period leaves it
+        for i in range(NX):
+            builder.store(builder.select(ok, after[i], x[i]), row(L_X + i), align=8)
+        t = load(L_T)
+        hv = _vector_of(builder, args[1], vt)  # the period
+        builder.store(builder.select(ok, builder.fadd(t, hv), t), row(L_T), align=8)
+        builder.store(builder.select(ok, one, zero), row(L_OK), align=8)
         return context.get_dummy_value()
 
-    return types.void(buf), codegen
+    return types.void(buf, h), codegen
 
 
 @njit(**COMPILED)
-def _load_lane(hots, n, B, lane, Xn, d):
-    """Robot n (state ``Xn``, domain d, 1..6) into a lane: its hot row and its state."""
+def _load_hot(hots, n, d, B, lane):
+    """The hot row of robot n's domain d (1..6) into a lane."""
     for r in range(HOT_WIDTH):
         B[r * LANES + lane] = hots[n, d - 1, r]
+
+
+@njit(**COMPILED)
+def _load_lane(B, lane, X, fs, ist):
+    """A robot's state X, time and whether it may take the vector period into a lane."""
     for i in range(NX):
-        B[(L_X + i) * LANES + lane] = Xn[i]
+        B[(L_X + i) * LANES + lane] = X[i]
+    B[L_T * LANES + lane] = fs[0]
+    B[L_VEC * LANES + lane] = 1.0 if ist[3] == -1 else 0.0
 
 
-@njit(**COMPILED, inline="always")
-def _done(ists, n, k, nf, max_apex, status):
-    return k >= nf or (max_apex >= 0 and ists[n, 2] >= max_apex) or status[n] != OK
+@njit(**COMPILED)
+def _unload_lane(B, lane, X, fs):
+    for i in range(NX):
+        X[i] = B[(L_X + i) * LANES + lane]
+    fs[0] = B[L_T * LANES + lane]
 
 
 @njit(**COMPILED)
 def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B, robot,
-               k_next, rt, rc, ev_f, ev_i, rec, work):  # fmt: skip
+               lane_d, k_next, rt, rc, ev_f, ev_i, rec, work):  # fmt: skip
     """Robots lo..hi-1 of a batch through their held forces ``forces[n]``, LANES at a time.
     Each period: the vector fast period of every lane, then the scalar path (the fast period's
     exact test, else the event path) for the lanes it did not take. A lane whose robot is done
     (its forces, or ``max_apex`` apexes) takes the next one. ``robot[l]``: robot of lane l (-1:
-    none); ``k_next[l]``: its next period; ``rt``, ``rc``: each lane's chatter memory."""
+    none); ``lane_d[l]``: the domain of its hot row; ``k_next[l]``: its next period; ``rt``,
+    ``rc``: each lane's chatter memory."""
     nf = forces.shape[1]
     nxt = lo
     for lane in range(LANES):
         robot[lane] = -1
+        B[L_VEC * LANES + lane] = 0.0
+        k_next[lane] = nf  # empty: "done", so the first pass fills it
     while True:
         live = 0
         for lane in range(LANES):
             n = robot[lane]
-            while True:
-                if n >= 0 and _done(ists, n, k_next[lane], nf, max_apex, status):
-                    for i in range(NX):
-                        Xs[n, i] = B[(L_X + i) * LANES + lane]
-                    n = -1
-                if n >= 0 or nxt >= hi:
+            # a robot is done at the end of its forces, at its last apex, or when it stalled
+            while (
+                k_next[lane] >= nf or (max_apex >= 0 and ists[n, 2] >= max_apex) or status[n] != OK
+            ):
+                if n >= 0:
+                    _unload_lane(B, lane, Xs[n], fss[n])
+                    robot[lane] = n = -1
+                    k_next[lane] = nf
+                    B[L_VEC * LANES + lane] = 0.0
+                if nxt >= hi:
                     break
-                n = nxt
+                robot[lane] = n = nxt
                 nxt += 1
                 k_next[lane] = 0
                 if ists[n, 0] == 0:
                     ists[n, 0] = _consistent_domain(tbs, n, Xs[n], 1e-9)
-                _load_lane(hots, n, B, lane, Xs[n], ists[n, 0])
+                lane_d[lane] = ists[n, 0]
+                _load_hot(hots, n, lane_d[lane], B, lane)
+                _load_lane(B, lane, Xs[n], fss[n], ists[n])
                 for i in range(4):
                     rt[lane, i], rc[lane, i] = np.nan, -1
-            robot[lane] = n
-            B[L_OK * LANES + lane] = 0.0
             if n >= 0:
                 live += 1
                 B[L_U * LANES + lane] = forces[n, k_next[lane]]
-                if ists[n, 3] == -1:
-                    B[L_OK * LANES + lane] = 1.0
         if live == 0:
             return
-        _lane_periods(B)
+        _lane_periods(B, h)
         for lane in range(LANES):
             n = robot[lane]
             if n < 0:
                 continue
             k_next[lane] += 1
-            u = B[L_U * LANES + lane]
-            if B[L_OK * LANES + lane] != 0.0:  # as _fast_period leaves X
-                for i in range(6):
-                    B[(L_X + i) * LANES + lane] = B[(L_XE + i) * LANES + lane]
-                B[(L_X + IU) * LANES + lane] = u
-                B[(L_X + IS) * LANES + lane] = 0.0
-                B[(L_X + 8) * LANES + lane] = 1.0
-                fss[n, 0] += h
+            if B[L_OK * LANES + lane] != 0.0:
                 continue
             X, fs, ist = Xs[n], fss[n], ists[n]
-            for i in range(NX):
-                X[i] = B[(L_X + i) * LANES + lane]
+            _unload_lane(B, lane, X, fs)
+            u = B[L_U * LANES + lane]
             if not _fast_period(hots, n, u, h, X, fs, ist, work[1]):
                 na = ist[2]
                 ist[5] = 0
@@ -853,7 +915,10 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
                         if ev_i[e, 0] == APEX:
                             apex_z[n, na] = ev_f[e, 2]
                 status[n] = s
-            _load_lane(hots, n, B, lane, X, ist[0])
+            if ist[0] != lane_d[lane]:
+                lane_d[lane] = ist[0]
+                _load_hot(hots, n, lane_d[lane], B, lane)
+            _load_lane(B, lane, X, fs, ist)
 
 
 @njit(cache=True, fastmath=FMA, parallel=True)
@@ -868,6 +933,7 @@ def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
     for b in prange(blocks):
         B = np.zeros(LANE_ROWS * LANES)
         robot = np.empty(LANES, np.int64)
+        lane_d = np.empty(LANES, np.int64)
         k_next = np.empty(LANES, np.int64)
         rt = np.empty((LANES, 4))
         rc = np.empty((LANES, 4), np.int64)
@@ -877,5 +943,5 @@ def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
         work = np.empty((5, NTAY))
         lo, hi = b * N // blocks, (b + 1) * N // blocks
         _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B,
-                   robot, k_next, rt, rc, ev_f, ev_i, rec, work)  # fmt: skip
+                   robot, lane_d, k_next, rt, rc, ev_f, ev_i, rec, work)  # fmt: skip
     return status
