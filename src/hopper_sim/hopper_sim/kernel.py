@@ -118,6 +118,10 @@ def _vector_of(builder, value, vt):
     return v
 
 
+def _c_array(ty, ndim):
+    return isinstance(ty, types.Array) and ty.layout == "C" and ty.ndim == ndim
+
+
 def _vector_fma(builder, vt):
     return cgutils.get_or_insert_function(
         builder.module, ir.FunctionType(vt, [vt] * 3), f"llvm.fma.v{vt.count}f64"
@@ -130,12 +134,17 @@ def _taylor_sum(typingctx, tay, n, d, X, tau, nt, out):
     a column of T_m in two vectors (the rows of q and q'[0], and q'[1:]), the terms summed by
     Horner's rule in tau, highest first, so that the term sums do not wait on each other."""
 
+    if not (_c_array(tay, 5) and _c_array(X, 1) and _c_array(out, 1)):
+        return None  # the raw addressing below needs C-contiguous tables
+
     def codegen(context, builder, sig, args):
         i64, i32 = ir.IntType(64), ir.IntType(32)
+        n, d, nt = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2, 5))
+        tau = context.cast(builder, args[4], sig.args[4], types.float64)
         parts = ((0, ir.VectorType(ir.DoubleType(), 4)), (4, ir.VectorType(ir.DoubleType(), 2)))
         tay_a = context.make_array(sig.args[0])(context, builder, args[0])
         base = cgutils.get_item_pointer(
-            context, builder, sig.args[0], tay_a, [args[1], args[2], i64(0), i64(0), i64(0)]
+            context, builder, sig.args[0], tay_a, [n, d, i64(0), i64(0), i64(0)]
         )
         x_a = context.make_array(sig.args[3])(context, builder, args[3])
         xj = [
@@ -146,8 +155,8 @@ def _taylor_sum(typingctx, tay, n, d, X, tau, nt, out):
         acc = {}
         for first, vt in parts:
             acc[first] = cgutils.alloca_once_value(builder, ir.Constant(vt, [0.0] * vt.count))
-        with cgutils.for_range(builder, args[5]) as loop:
-            m = builder.sub(builder.sub(args[5], i64(1)), loop.index)  # nt - 1 down to 0
+        with cgutils.for_range(builder, nt) as loop:
+            m = builder.sub(builder.sub(nt, i64(1)), loop.index)  # nt - 1 down to 0
             term = builder.gep(base, [builder.mul(m, i64(NX * 6))])
             for first, vt in parts:
                 fma = _vector_fma(builder, vt)
@@ -158,7 +167,7 @@ def _taylor_sum(typingctx, tay, n, d, X, tau, nt, out):
                         fma, [builder.load(col, align=8), _vector_of(builder, xj[j], vt), s]
                     )
                 total = builder.call(
-                    fma, [builder.load(acc[first]), _vector_of(builder, args[4], vt), s]
+                    fma, [builder.load(acc[first]), _vector_of(builder, tau, vt), s]
                 )
                 builder.store(total, acc[first])
         for first, vt in parts:
@@ -772,6 +781,8 @@ def _lane_periods(typingctx, buf, h):
     near takes the period (its X and time move on, L_OK gets 1); the others keep their state
     and get L_OK 0. Written as LLVM vector code: numba leaves LLVM's superword vectorizer off,
     and its loop vectorizer does not take a loop body this large."""
+    if not (_c_array(buf, 1) and isinstance(h, types.Float)):
+        return None
 
     def codegen(context, builder, sig, args):
         base = context.make_array(sig.args[0])(context, builder, args[0]).data
@@ -818,7 +829,8 @@ def _lane_periods(typingctx, buf, h):
         for i in range(NX):
             builder.store(builder.select(ok, after[i], x[i]), row(L_X + i), align=8)
         t = load(L_T)
-        hv = _vector_of(builder, args[1], vt)  # the period
+        h = context.cast(builder, args[1], sig.args[1], types.float64)
+        hv = _vector_of(builder, h, vt)  # the period in every lane
         builder.store(builder.select(ok, builder.fadd(t, hv), t), row(L_T), align=8)
         builder.store(builder.select(ok, one, zero), row(L_OK), align=8)
         return context.get_dummy_value()
