@@ -25,13 +25,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as bench_simulator.py
 
 import numpy as np
 
-from hopper_description.model import HopperModel
 from hopper_description.parameters import default_params
 from hopper_sim import fast
 from hopper_sim.hybrid import apex_state
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_simulator import PERIOD, hop_forces
+from bench_simulator import PERIOD, batch_models, hop_forces
 
 BASE = "hopper_sim_base"  # the revision's package, under this name
 
@@ -67,13 +66,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=11)
     ap.add_argument("--batch", type=int, default=1000)
     a = ap.parse_args()
-    rng = np.random.default_rng(0)
-    base = default_params("double")
-    names = ("k_p", "k_s", "c_b", "c_p", "c_s", "m_body", "m_mover", "m_foot")
-    models = [
-        HopperModel(base.replace(**{k: getattr(base, k) * rng.uniform(0.9, 1.1) for k in names}))
-        for _ in range(a.batch)
-    ]
+    models = batch_models(default_params("double"), a.batch, np.random.default_rng(0))
     x0s = [apex_state(m, 0.3) for m in models]
     forces = hop_forces(0.75)
     with tempfile.TemporaryDirectory() as tmp:

@@ -201,17 +201,21 @@ def main():
     print(json.dumps(figures))
 
 
+def batch_models(base, n, rng):
+    """n models, each with stiffnesses, dampings and masses within 10 % of ``base``'s."""
+    names = ("k_p", "k_s", "c_b", "c_p", "c_s", "m_body", "m_mover", "m_foot")
+    return [
+        HopperModel(base.replace(**{k: getattr(base, k) * rng.uniform(0.9, 1.1) for k in names}))
+        for _ in range(n)
+    ]
+
+
 def batch(model, forces, t_hop, a, figures):
     """N robots, each its own parameter set (stiffnesses, dampings, masses within 10 %), one hop
     of the same held forces from the 0.3 m apex; simulated seconds per wall second (median of
     the repeats), and the robots checked against the Python path one by one (a sample)."""
     rng = np.random.default_rng(0)
-    base = model.params
-    names = ("k_p", "k_s", "c_b", "c_p", "c_s", "m_body", "m_mover", "m_foot")
-    models = [
-        HopperModel(base.replace(**{k: getattr(base, k) * rng.uniform(0.9, 1.1) for k in names}))
-        for _ in range(a.batch)
-    ]
+    models = batch_models(model.params, a.batch, rng)
     x0s = [apex_state(m, 0.3) for m in models]
     t0 = time.perf_counter()
     tbs = stacked_tables(models, PERIOD)

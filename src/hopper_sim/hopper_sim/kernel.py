@@ -872,9 +872,8 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
     ``rc``: each lane's chatter memory."""
     nf = forces.shape[1]
     nxt = lo
-    for lane in range(LANES):
+    for lane in range(LANES):  # an empty lane's values are never read
         robot[lane] = -1
-        B[L_VEC * LANES + lane] = 0.0
         k_next[lane] = nf  # empty: "done", so the first pass fills it
     while True:
         live = 0
@@ -888,7 +887,6 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
                     _unload_lane(B, lane, Xs[n], fss[n])
                     robot[lane] = n = -1
                     k_next[lane] = nf
-                    B[L_VEC * LANES + lane] = 0.0
                 if nxt >= hi:
                     break
                 robot[lane] = n = nxt
