@@ -41,7 +41,7 @@ COMPILED = {"cache": True, "fastmath": FMA, "_nrt": False}
 
 NX = 9
 IU, IS = 6, 7
-NTAY = 20
+NTAY = 20  # a multiple of 4: _coef sums the coefficients in vectors of four
 MAX_RHO_H = 0.5  # spectral radius rho times the longest Taylor step (HMAX)
 # Terms of the Taylor series for a step tau: the fewest m with (rho tau)^m / m! < 1e-20, what
 # the longest step gets from its NTAY terms with a margin; a period of 1 ms needs 11 to 14.
@@ -191,16 +191,50 @@ def _state_at(tay, n, d, X, tau, out, nt):
     out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
 
 
-@njit(**COMPILED)
+@intrinsic
+def _guard_series(typingctx, grt, n, d, g, X, out, nt):
+    """:func:`_coef` in vector instructions: the NTAY coefficients in five vectors of four,
+    each summed over the columns of X (a column of the guard's Taylor rows times its entry of
+    X, by multiply-adds in the columns' order) in registers."""
+    if not (_c_array(grt, 5) and _c_array(X, 1) and _c_array(out, 1)):
+        return None
+
+    def codegen(context, builder, sig, args):
+        i64 = ir.IntType(64)
+        idx = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2, 3, 6))
+        n, d, g, nt = idx
+        vt = ir.VectorType(ir.DoubleType(), 4)
+        fma = _vector_fma(builder, vt)
+        grt_a = context.make_array(sig.args[0])(context, builder, args[0])
+        base = cgutils.get_item_pointer(
+            context, builder, sig.args[0], grt_a, [n, d, g, i64(0), i64(0)]
+        )
+        x_a = context.make_array(sig.args[4])(context, builder, args[4])
+        acc = [ir.Constant(vt, [0.0] * 4) for _ in range(NTAY // 4)]
+        for j in range(NX):
+            at = cgutils.get_item_pointer(context, builder, sig.args[4], x_a, [i64(j)])
+            xv = _vector_of(builder, builder.load(at), vt)
+            for b in range(NTAY // 4):
+                at = builder.bitcast(builder.gep(base, [i64(NTAY * j + 4 * b)]), vt.as_pointer())
+                acc[b] = builder.call(fma, [builder.load(at, align=8), xv, acc[b]])
+        out_p = context.make_array(sig.args[5])(context, builder, args[5]).data
+        ntv = _vector_of(builder, nt, ir.VectorType(i64, 4))
+        for b in range(NTAY // 4):
+            m = ir.Constant(ir.VectorType(i64, 4), [4 * b + i for i in range(4)])
+            keep = builder.icmp_signed("<", m, ntv)
+            v = builder.select(keep, acc[b], ir.Constant(vt, [0.0] * 4))
+            at = builder.bitcast(builder.gep(out_p, [i64(4 * b)]), vt.as_pointer())
+            builder.store(v, at, align=8)
+        return context.get_dummy_value()
+
+    return types.void(grt, n, d, g, X, out, nt), codegen
+
+
+@njit(**COMPILED, inline="always")
 def _coef(grt, n, d, g, X, out, nt):
-    """Taylor coefficients of guard g of domain d of robot n at X, the first ``nt`` of
-    them (the rest zero)."""
-    for m in range(NTAY):
-        out[m] = 0.0
-    for j in range(NX):  # the coefficients accumulate side by side: a loop of vector FMAs
-        x = X[j]
-        for m in range(nt):
-            out[m] += grt[n, d, g, j, m] * x
+    """Taylor coefficients of guard g of domain d of robot n at X, the first ``nt`` of them
+    (the rest zero)."""
+    _guard_series(grt, n, d, g, X, out, nt)
 
 
 @njit(**COMPILED, inline="always")
@@ -277,6 +311,33 @@ def _scan_root(c, n0, h):
 
 
 @njit(**COMPILED)
+def _stays_positive(c, j, h):
+    """Whether the polynomial c (leading term c[j] t^j > 0, the terms below it within the
+    guard's zero) is positive, with a margin for the rounding of its evaluation, at every
+    point h i / 32 (i = 1..32) that :func:`_first_nonpositive` evaluates: a bound instead of
+    the scan where the leading term outweighs all the terms above it on (0, h]."""
+    low, size = c[0], abs(c[0])
+    p = 1.0
+    for m in range(1, j):
+        p *= h
+        low -= abs(c[m]) * p
+        size += abs(c[m]) * p
+    lead, q = c[j], 1.0
+    for m in range(j + 1, NTAY):
+        q *= h
+        lead -= abs(c[m]) * q
+        size += abs(c[m]) * q * p * h
+    if lead <= 0.0:
+        return False
+    t1 = h / 32.0
+    tj = 1.0
+    for _ in range(j):
+        tj *= t1
+    size += abs(c[j]) * p * h
+    return low + tj * lead > 1e-13 * size
+
+
+@njit(**COMPILED)
 def _reentry(c, h, zero):
     """hybrid._reentry: 0 if the guard turns negative at once, the first return to zero in
     (0, h] after it turned positive, -1 if it stays positive."""
@@ -291,6 +352,8 @@ def _reentry(c, h, zero):
         return -1.0
     if c[j] < 0:
         return 0.0
+    if _stays_positive(c, j, h):
+        return -1.0
     i = _first_nonpositive(c, 0, h)
     if i == 0:
         return -1.0
@@ -599,14 +662,15 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             if not (cross >> g) & 1:
                 continue
             Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
-            _coef(tb[GRT], n, d, g, Xs, coef, nt)
             if k == 0 and reentry[g] > -2.0:
                 tau = reentry[g]
             elif Gs <= 0:
                 tau = 0.0
             elif Ge <= 0:
+                _coef(tb[GRT], n, d, g, Xs, coef, nt)
                 tau = _root(coef, 0, 0.0, h)
             else:
+                _coef(tb[GRT], n, d, g, Xs, coef, nt)
                 tau = _scan_root(coef, 0, h)
                 if tau < 0:
                     continue

@@ -133,3 +133,41 @@ def test_the_taylor_terms_of_a_step_keep_the_series_exact(name):
                 kernel._state_at(tay, 0, d, X, tau, out_full, kernel.NTAY)
                 scale = np.abs(out_full[:6]).max()
                 np.testing.assert_allclose(out_part[:6], out_full[:6], rtol=0, atol=1e-15 * scale)
+
+
+def test_the_guard_coefficients_are_the_guards_taylor_rows_times_the_state():
+    """_coef: the first nt coefficients of every guard of every domain, the rest zero."""
+    tb = tables(HopperModel(default_params("double")), PERIOD)
+    grt = tb[kernel.GRT][None]
+    rng = np.random.default_rng(4)
+    out = np.full(kernel.NTAY, np.nan)
+    for d in range(6):
+        for g in range(int(tb[kernel.NG][d])):
+            for nt in (1, 7, 14, kernel.NTAY):
+                X = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 2, 3), rng.normal(0, 200), 0, 1]
+                kernel._coef(grt, 0, d, g, X, out, nt)
+                want = tb[kernel.GRT][d, g].T @ X
+                scale = np.abs(tb[kernel.GRT][d, g].T).dot(np.abs(X))
+                atol = 1e-14 * scale[:nt].max()
+                np.testing.assert_allclose(out[:nt], want[:nt], rtol=0, atol=atol)
+                assert (out[nt:] == 0.0).all()
+
+
+def test_a_guard_at_zero_that_the_bound_keeps_positive_has_no_zero_on_the_scan():
+    """_stays_positive (the bound that spares _reentry its scan) never says "positive" where
+    the scan finds a point <= 0, and it does say so where the leading term dominates."""
+    rng = np.random.default_rng(5)
+    h, taken = PERIOD, 0
+    for _ in range(4000):
+        j = int(rng.integers(1, 5))
+        c = np.zeros(kernel.NTAY)
+        c[0] = rng.uniform(-1e-9, 1e-9) * rng.choice([0.0, 1.0])
+        c[1:j] = rng.normal(0, 1e-12, j - 1) / h ** np.arange(1, j)
+        c[j] = rng.uniform(1e-3, 10.0) / h**j * 1e-6
+        top = int(rng.integers(j + 1, kernel.NTAY))
+        growth = 10.0 ** rng.uniform(-2, 1.5)  # the terms above the lead, against it
+        c[j + 1 : top] = rng.normal(0, 1, top - j - 1) * c[j] * growth / h ** np.arange(1, top - j)
+        if kernel._stays_positive(c, j, h):
+            taken += 1
+            assert kernel._first_nonpositive(c, 0, h) == 0, (j, c)
+    assert 1000 < taken < 3900  # both answers occur
