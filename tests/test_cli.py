@@ -66,6 +66,8 @@ def test_record_into_an_impossible_path_fails_cleanly(tmp_path, ros_env):
 
 
 def test_bringup_stops_on_sigterm_and_still_writes_its_summary(tmp_path, ros_env):
+    from hopper_ros.node_util import TEARDOWN_ALARM
+
     exe = next(p for p in EXECUTABLES if p.name == "bringup")
     out = tmp_path / "summary.json"
     traj = tmp_path / "traj"
@@ -83,7 +85,11 @@ def test_bringup_stops_on_sigterm_and_still_writes_its_summary(tmp_path, ros_env
     assert "Traceback" not in stderr, stderr[-3000:]
     s = json.loads(out.read_text())
     assert s["interrupted"] == "SIGTERM" and not s["ok"] and s["hops"], s
-    assert set(s["exit_codes"].values()) <= {0, -2}, s["exit_codes"]  # every node left cleanly
+    # Every node left cleanly, or left the robot safe and was then ended by its teardown alarm
+    # (a stall in the middleware's teardown, rare): the summary reports that as a forced exit.
+    codes = s["exit_codes"]
+    assert set(codes.values()) <= {0, -signal.SIGINT, TEARDOWN_ALARM}, (codes, stderr[-3000:])
+    assert s["forced_exits"] == sorted(r for r, c in codes.items() if c == TEARDOWN_ALARM), s
 
 
 def test_a_bridge_that_cannot_configure_at_autostart_says_why_and_exits(tmp_path, ros_env):
