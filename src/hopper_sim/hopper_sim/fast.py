@@ -297,8 +297,8 @@ _NO_REC = _buffers(1)
 
 
 def simulate_batch(models, x0s, forces, period: float, max_apex: int = -1, threads=None):
-    """Advance N robots (their models, states ``x0s`` (N, 6) and held forces ``forces`` (N, n)
-    or (n,) per period) together on every core, without recording.
+    """Advance N robots (their models, states ``x0s`` (N, 6) and held forces ``forces`` (N, n),
+    or (n,) or (1, n) for all of them, per period) together on every core, without recording.
 
     Returns ``(x, t, domain, hops, apex_z, status)``: final states (N, 6), times [s], domains,
     touchdowns, the body height at each apex (N, max_apex; NaN where none) and the kernel's
@@ -327,10 +327,9 @@ def run_stacked(tbs, x0s, forces, period, max_apex=-1, blocks=2):
     N = len(x0s)  # the first N robots of the tables
     if N > hot.shape[0]:
         raise ValueError(f"x0s: {N} states for {hot.shape[0]} robots' tables")
-    F = np.asarray(forces, float)
-    if F.ndim == 1:
-        F = np.broadcast_to(F, (N, len(F)))
-    F = np.ascontiguousarray(F)
+    F = np.ascontiguousarray(np.asarray(forces, float).reshape(-1, np.shape(forces)[-1]))
+    if len(F) not in (1, N):  # one row for all robots, or one per robot
+        raise ValueError(f"forces: {len(F)} rows for {N} robots")
     X = np.zeros((N, NX))
     fs = np.zeros((N, 3))
     fs[:, 1] = math.nan

@@ -928,13 +928,15 @@ def _unload_lane(B, lane, X, fs):
 @njit(**COMPILED)
 def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B, robot,
                lane_d, k_next, rt, rc, ev_f, ev_i, rec, work):  # fmt: skip
-    """Robots lo..hi-1 of a batch through their held forces ``forces[n]``, LANES at a time.
+    """Robots lo..hi-1 of a batch through their held forces ``forces[n]`` (``forces[0]`` for
+    all of them if it has one row), LANES at a time.
     Each period: the vector fast period of every lane, then the scalar path (the fast period's
     exact test, else the event path) for the lanes it did not take. A lane whose robot is done
     (its forces, or ``max_apex`` apexes) takes the next one. ``robot[l]``: robot of lane l (-1:
     none); ``lane_d[l]``: the domain of its hot row; ``k_next[l]``: its next period; ``rt``,
     ``rc``: each lane's chatter memory."""
     nf = forces.shape[1]
+    shared = forces.shape[0] == 1  # one row of forces for every robot
     nxt = lo
     for lane in range(LANES):  # an empty lane's values are never read
         robot[lane] = -1
@@ -965,7 +967,7 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
                     rt[lane, i], rc[lane, i] = np.nan, -1
             if n >= 0:
                 live += 1
-                B[L_U * LANES + lane] = forces[n, k_next[lane]]
+                B[L_U * LANES + lane] = forces[0 if shared else n, k_next[lane]]
         if live == 0:
             return
         _lane_periods(B, h)
@@ -998,10 +1000,11 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
 @njit(cache=True, fastmath=FMA, parallel=True)
 def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
     """N robots (tables and hot tables stacked along axis 0), each with its own held forces
-    ``forces[n, k]`` in period k; no recording; ``blocks`` blocks of robots run in
-    parallel, each LANES robots side by side (:func:`_run_lanes`). ``apex_z[n, j]`` gets the
-    body height at the j-th apex. Returns the status of each robot (OK or STALL). A robot
-    whose domain is 0 starts in its state's consistent domain (no impact pending)."""
+    ``forces[n, k]`` in period k (or all with ``forces[0, k]``, one row); no recording;
+    ``blocks`` blocks of robots run in parallel, each LANES robots side by side
+    (:func:`_run_lanes`). ``apex_z[n, j]`` gets the body height at the j-th apex. Returns the
+    status of each robot (OK or STALL). A robot whose domain is 0 starts in its state's
+    consistent domain (no impact pending)."""
     N = Xs.shape[0]
     status = np.zeros(N, np.int64)
     for b in prange(blocks):

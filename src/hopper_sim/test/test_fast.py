@@ -83,6 +83,12 @@ def test_a_batch_of_different_robots_equals_each_run_alone():
         assert apex_z[i, 0] == pytest.approx(apex.x_minus[0], abs=1e-9)
         np.testing.assert_allclose(x[i], ref.x[-1], atol=1e-9)
         assert hops[i] == sim.hops >= 1 and domain[i] == int(apex.domain_after)
+    # the one row of forces above, shared, is a row per robot; other row counts are refused
+    rows = simulate_batch(models, x0s, np.tile(forces, (4, 1)), PERIOD, max_apex=1)
+    shared = (x, t, domain, hops, apex_z, status)
+    assert all((a == b).all() for a, b in zip(rows, shared, strict=True))
+    with pytest.raises(ValueError, match="forces: 2 rows for 4 robots"):
+        simulate_batch(models, x0s, np.stack([forces, forces]), PERIOD, max_apex=1)
 
 
 def test_the_batch_lanes_end_bit_for_bit_where_each_robot_alone_does():
