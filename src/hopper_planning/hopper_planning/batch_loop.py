@@ -75,7 +75,7 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
         ev_f = np.empty((16, 14))
         ev_i = np.empty((16, 4), np.int64)
         rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
-        work = np.empty((5, kernel.NTAY))
+        work = np.empty((kernel.WORK_ROWS, kernel.NTAY))
         xm = np.zeros(kernel.NX)  # the sample, as the estimator sees it
         xm[8] = 1.0
         foot = tbs[kernel.CROW][n, 0]

@@ -52,14 +52,13 @@ def tables(model: HopperModel, period: float, flows=None) -> tuple:
     e_full = np.zeros((6, NX, NX))
     e_sub = np.zeros((6, NX, NX))
     msub = np.zeros(6, np.int64)
-    # per term and column of X, the column's entries in the rows of q and q' (u, du/dt and 1
-    # move alone)
-    tay = np.zeros((6, kernel.NTAY, NX, 6))
+    # per term and column of X, the column's entries in the rows of q' and a pad (the rows of
+    # q follow from them; u, du/dt and 1 move alone)
+    tay = np.zeros((6, kernel.NTAY, NX, 4))
     hmax = np.zeros(6)
     ng = np.zeros(6, np.int64)
     gk = np.full((6, 4), -1, np.int64)
     gr, grd, grdd = (np.zeros((6, 4, NX)) for _ in range(3))
-    grt = np.zeros((6, 4, NX, kernel.NTAY))  # a column's coefficients side by side
     gtol = np.zeros((6, 4))
     corder = np.full((6, 2), -1, np.int64)
     nact = np.zeros(6, np.int64)
@@ -75,12 +74,11 @@ def tables(model: HopperModel, period: float, flows=None) -> tuple:
         m = max(1, math.ceil(period / hmax[i] - 1e-9)) if period > hmax[i] * (1 + 1e-12) else 1
         msub[i] = m
         e_sub[i] = e_full[i] if m == 1 else scipy.linalg.expm(f.A_bar * (period / m))
-        tay[i] = f.T[:, :6].transpose(0, 2, 1)
+        tay[i, :, :, :3] = f.T[:, 3:6].transpose(0, 2, 1)
         n = len(f.kinds)
         ng[i] = n
         gk[i, :n] = [KIND_CODE[k] for k in f.kinds]
         gr[i, :n], grd[i, :n], grdd[i, :n] = f.R, f.Rd, f.Rdd
-        grt[i, :n] = f.RT.transpose(0, 2, 1)
         gtol[i, :n] = f.tol
         act = contacts_of(d)
         nact[i] = len(act)
@@ -104,7 +102,7 @@ def tables(model: HopperModel, period: float, flows=None) -> tuple:
     coff = np.array([model.contacts[c].offset for c in CONTACTS], float)
     cproj = np.array([model.contacts[c].projected for c in CONTACTS], np.int64)
     return (
-        e_full, e_sub, msub, tay, hmax, ng, gk, gr, grd, grdd, grt, gtol, corder, nact,
+        e_full, e_sub, msub, tay, hmax, ng, gk, gr, grd, grdd, gtol, corder, nact,
         m2d, crow, coff, cproj, lrows, gacc, imp, delta, model.M.copy(),
     )  # fmt: skip
 
@@ -121,7 +119,7 @@ class FastSimulator(HybridSimulator):
         self._ist = np.array([1, 0, 0, -1, 0, 0, 0], np.int64)
         self._rt = np.full(4, math.nan)
         self._rc = np.full(4, -1, np.int64)
-        self._work = np.zeros((5, kernel.NTAY))
+        self._work = np.zeros((kernel.WORK_ROWS, kernel.NTAY))
         self._ev_f = np.zeros((_BUF_EVENTS, 14))
         self._ev_i = np.zeros((_BUF_EVENTS, 4), np.int64)
         self._tables: dict[float, tuple] = {}

@@ -55,14 +55,14 @@ OK, FULL, STALL = 0, 2, 3
     E_FULL,  # (6, 9, 9) expm(A_bar h) of the period h
     E_SUB,  # (6, 9, 9) expm(A_bar h / msub)
     MSUB,  # (6,) substeps of a period within the Taylor range
-    TAY,  # (6, 20, 9, 6) Taylor matrices A_bar^m / m!: per column of X, its rows of q and q'
+    TAY,  # (6, 20, 9, 4) Taylor matrices A_bar^m / m!: per column of X, its rows of q' (and
+    # a pad); their rows of q follow from those (see _expand)
     HMAX,  # (6,) longest step of the Taylor range [s]
     NG,  # (6,) guards per domain
     GK,  # (6, 4) guard kinds
     GR,  # (6, 4, 9) guard rows
     GRD,  # (6, 4, 9) their time derivatives
     GRDD,  # (6, 4, 9) second derivatives
-    GRT,  # (6, 4, 9, 20) guard Taylor rows, by column of X
     GTOL,  # (6, 4) zero tolerance per guard
     CORDER,  # (6, 2) active contacts of a domain, in its Jacobian's order (-1 pad)
     NACT,  # (6,) number of active contacts
@@ -75,8 +75,8 @@ OK, FULL, STALL = 0, 2, 3
     IMP,  # (8, 3, 3) impulse of each contact (row) of a bit mask from q' (eq. 8)
     DELTA,  # (6, 3, 3) plastic reset map of each domain
     MASS,  # (3, 3) mass matrix (kinetic energy)
-) = range(23)
-N_FIELDS = 23
+) = range(22)
+N_FIELDS = 22
 
 
 @njit(**COMPILED, inline="always")
@@ -128,113 +128,145 @@ def _vector_fma(builder, vt):
     )
 
 
-@intrinsic
-def _taylor_sum(typingctx, tay, n, d, X, tau, nt, out):
-    """out[:6] = sum over the first ``nt`` terms m of tau^m T_m X, in vector instructions:
-    a column of T_m in two vectors (the rows of q and q'[0], and q'[1:]), the terms summed by
-    Horner's rule in tau, highest first, so that the term sums do not wait on each other."""
+# The Taylor expansion of the flow from a state X, kept in the work array: per term m,
+# w_m = (rows of q' of A_bar^m / m!) X, and w_m / (m + 1), which is the term m + 1 of q (the rows
+# of q of A_bar^(m+1) / (m+1)! are those of q' of A_bar^m / m! over m + 1, since dq/dt = q').
+# One expansion per step serves the state at any time inside it and every guard's Taylor
+# coefficients. Each is NTAY x 4 values (three rows and a pad), from work row W_ROW on.
+W_ROW = 5
+V_ROW = W_ROW + 4  # w_m / (m + 1)
+WORK_ROWS = V_ROW + 4  # rows of the work array (NTAY values each)
 
-    if not (_c_array(tay, 5) and _c_array(X, 1) and _c_array(out, 1)):
-        return None  # the raw addressing below needs C-contiguous tables
+
+@intrinsic
+def _expand(typingctx, tay, n, d, X, nt, work):
+    """The first ``nt`` terms of the expansion of the flow of robot n's domain d from X into
+    ``work`` (``tay``: (robots, 6, NTAY, NX, 4), the rows of q' of A_bar^m / m! by column
+    of X), in vector instructions: a term is its nine columns times X by multiply-adds."""
+    if not (_c_array(tay, 5) and _c_array(X, 1) and _c_array(work, 2)):
+        return None
 
     def codegen(context, builder, sig, args):
-        i64, i32 = ir.IntType(64), ir.IntType(32)
-        n, d, nt = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2, 5))
-        tau = context.cast(builder, args[4], sig.args[4], types.float64)
-        parts = ((0, ir.VectorType(ir.DoubleType(), 4)), (4, ir.VectorType(ir.DoubleType(), 2)))
+        i64 = ir.IntType(64)
+        n, d, nt = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2, 4))
+        vt = ir.VectorType(ir.DoubleType(), 4)
+        fma = _vector_fma(builder, vt)
         tay_a = context.make_array(sig.args[0])(context, builder, args[0])
         base = cgutils.get_item_pointer(
             context, builder, sig.args[0], tay_a, [n, d, i64(0), i64(0), i64(0)]
         )
         x_a = context.make_array(sig.args[3])(context, builder, args[3])
-        xj = [
-            builder.load(cgutils.get_item_pointer(context, builder, sig.args[3], x_a, [i64(j)]))
-            for j in range(NX)
-        ]
-        out_a = context.make_array(sig.args[6])(context, builder, args[6])
-        acc = {}
-        for first, vt in parts:
-            acc[first] = cgutils.alloca_once_value(builder, ir.Constant(vt, [0.0] * vt.count))
+        xv = []
+        for j in range(NX):
+            at = cgutils.get_item_pointer(context, builder, sig.args[3], x_a, [i64(j)])
+            xv.append(_vector_of(builder, builder.load(at), vt))
+        w_a = context.make_array(sig.args[5])(context, builder, args[5])
+        wbase = cgutils.get_item_pointer(context, builder, sig.args[5], w_a, [i64(W_ROW), i64(0)])
+        vbase = cgutils.get_item_pointer(context, builder, sig.args[5], w_a, [i64(V_ROW), i64(0)])
         with cgutils.for_range(builder, nt) as loop:
-            m = builder.sub(builder.sub(nt, i64(1)), loop.index)  # nt - 1 down to 0
-            term = builder.gep(base, [builder.mul(m, i64(NX * 6))])
-            for first, vt in parts:
-                fma = _vector_fma(builder, vt)
-                s = ir.Constant(vt, [0.0] * vt.count)
-                for j in range(NX):
-                    col = builder.bitcast(builder.gep(term, [i64(6 * j + first)]), vt.as_pointer())
-                    s = builder.call(
-                        fma, [builder.load(col, align=8), _vector_of(builder, xj[j], vt), s]
-                    )
-                total = builder.call(
-                    fma, [builder.load(acc[first]), _vector_of(builder, tau, vt), s]
-                )
-                builder.store(total, acc[first])
-        for first, vt in parts:
-            total = builder.load(acc[first])
-            for i in range(vt.count):
-                at = cgutils.get_item_pointer(
-                    context, builder, sig.args[6], out_a, [i64(first + i)]
-                )
-                builder.store(builder.extract_element(total, i32(i)), at)
+            m = loop.index
+            term = builder.gep(base, [builder.mul(m, i64(NX * 4))])
+            s = ir.Constant(vt, [0.0] * 4)
+            for j in range(NX):
+                col = builder.bitcast(builder.gep(term, [i64(4 * j)]), vt.as_pointer())
+                s = builder.call(fma, [builder.load(col, align=8), xv[j], s])
+            at = builder.gep(wbase, [builder.mul(m, i64(4))])
+            builder.store(s, builder.bitcast(at, vt.as_pointer()), align=8)
+            m1 = builder.sitofp(builder.add(m, i64(1)), ir.DoubleType())
+            v = builder.fdiv(s, _vector_of(builder, m1, vt))
+            at = builder.gep(vbase, [builder.mul(m, i64(4))])
+            builder.store(v, builder.bitcast(at, vt.as_pointer()), align=8)
         return context.get_dummy_value()
 
-    return types.void(tay, n, d, X, tau, nt, out), codegen
-
-
-@njit(**COMPILED)
-def _state_at(tay, n, d, X, tau, out, nt):
-    """Exact state after tau (within the Taylor range): sum_m tau^m T_m X over the first
-    ``nt`` terms (:func:`_terms`; ``tay``: the stacked Taylor matrices); u, du/dt and 1 as
-    their own equations say."""
-    _taylor_sum(tay, n, d, X, tau, nt, out)
-    out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
+    return types.void(tay, n, d, X, nt, work), codegen
 
 
 @intrinsic
-def _guard_series(typingctx, grt, n, d, g, X, out, nt):
-    """:func:`_coef` in vector instructions: the NTAY coefficients in five vectors of four,
-    each summed over the columns of X (a column of the guard's Taylor rows times its entry of
-    X, by multiply-adds in the columns' order) in registers."""
-    if not (_c_array(grt, 5) and _c_array(X, 1) and _c_array(out, 1)):
+def _expanded_state(typingctx, work, X, tau, nt, out):
+    """out[:6] = the state after tau of the expansion in ``work`` (its first ``nt`` terms): the
+    sums over the terms by Horner's rule in tau, three rows in a vector."""
+    if not (_c_array(work, 2) and _c_array(X, 1) and _c_array(out, 1)):
         return None
 
     def codegen(context, builder, sig, args):
-        i64 = ir.IntType(64)
-        idx = (context.cast(builder, args[k], sig.args[k], types.intp) for k in (1, 2, 3, 6))
-        n, d, g, nt = idx
+        i64, i32 = ir.IntType(64), ir.IntType(32)
+        nt = context.cast(builder, args[3], sig.args[3], types.intp)
+        tau = context.cast(builder, args[2], sig.args[2], types.float64)
         vt = ir.VectorType(ir.DoubleType(), 4)
         fma = _vector_fma(builder, vt)
-        grt_a = context.make_array(sig.args[0])(context, builder, args[0])
-        base = cgutils.get_item_pointer(
-            context, builder, sig.args[0], grt_a, [n, d, g, i64(0), i64(0)]
-        )
-        x_a = context.make_array(sig.args[4])(context, builder, args[4])
-        acc = [ir.Constant(vt, [0.0] * 4) for _ in range(NTAY // 4)]
-        for j in range(NX):
-            at = cgutils.get_item_pointer(context, builder, sig.args[4], x_a, [i64(j)])
-            xv = _vector_of(builder, builder.load(at), vt)
-            for b in range(NTAY // 4):
-                at = builder.bitcast(builder.gep(base, [i64(NTAY * j + 4 * b)]), vt.as_pointer())
-                acc[b] = builder.call(fma, [builder.load(at, align=8), xv, acc[b]])
-        out_p = context.make_array(sig.args[5])(context, builder, args[5]).data
-        ntv = _vector_of(builder, nt, ir.VectorType(i64, 4))
-        for b in range(NTAY // 4):
-            m = ir.Constant(ir.VectorType(i64, 4), [4 * b + i for i in range(4)])
-            keep = builder.icmp_signed("<", m, ntv)
-            v = builder.select(keep, acc[b], ir.Constant(vt, [0.0] * 4))
-            at = builder.bitcast(builder.gep(out_p, [i64(4 * b)]), vt.as_pointer())
-            builder.store(v, at, align=8)
+        tv = _vector_of(builder, tau, vt)
+        w_a = context.make_array(sig.args[0])(context, builder, args[0])
+        wbase = cgutils.get_item_pointer(context, builder, sig.args[0], w_a, [i64(W_ROW), i64(0)])
+        vbase = cgutils.get_item_pointer(context, builder, sig.args[0], w_a, [i64(V_ROW), i64(0)])
+        zero = ir.Constant(vt, [0.0] * 4)
+        acc_v = cgutils.alloca_once_value(builder, zero)  # q': sum of tau^m w_m, m < nt
+        acc_q = cgutils.alloca_once_value(builder, zero)  # (q - q0) / tau: m < nt - 1
+        with cgutils.for_range(builder, nt) as loop:
+            m = builder.sub(builder.sub(nt, i64(1)), loop.index)  # nt - 1 down to 0
+            at = builder.bitcast(builder.gep(wbase, [builder.mul(m, i64(4))]), vt.as_pointer())
+            w = builder.load(at, align=8)
+            builder.store(builder.call(fma, [builder.load(acc_v), tv, w]), acc_v)
+            with builder.if_then(builder.icmp_signed("<", m, builder.sub(nt, i64(1)))):
+                at = builder.bitcast(builder.gep(vbase, [builder.mul(m, i64(4))]), vt.as_pointer())
+                v = builder.load(at, align=8)
+                builder.store(builder.call(fma, [builder.load(acc_q), tv, v]), acc_q)
+        x_a = context.make_array(sig.args[1])(context, builder, args[1])
+        q0 = ir.Constant(vt, ir.Undefined)
+        for i in range(3):
+            at = cgutils.get_item_pointer(context, builder, sig.args[1], x_a, [i64(i)])
+            q0 = builder.insert_element(q0, builder.load(at), i32(i))
+        q = builder.call(fma, [builder.load(acc_q), tv, q0])
+        v = builder.load(acc_v)
+        out_a = context.make_array(sig.args[4])(context, builder, args[4])
+        for i in range(3):
+            for vec, row in ((q, i), (v, 3 + i)):
+                at = cgutils.get_item_pointer(context, builder, sig.args[4], out_a, [i64(row)])
+                builder.store(builder.extract_element(vec, i32(i)), at)
         return context.get_dummy_value()
 
-    return types.void(grt, n, d, g, X, out, nt), codegen
+    return types.void(work, X, tau, nt, out), codegen
 
 
 @njit(**COMPILED, inline="always")
-def _coef(grt, n, d, g, X, out, nt):
-    """Taylor coefficients of guard g of domain d of robot n at X, the first ``nt`` of them
-    (the rest zero)."""
-    _guard_series(grt, n, d, g, X, out, nt)
+def _state_of(work, X, tau, out, nt):
+    """Exact state after tau (within the Taylor range) of the expansion in ``work`` from X
+    (:func:`_expand`) over its first ``nt`` terms (:func:`_terms`); u, du/dt and 1 as their
+    own equations say."""
+    _expanded_state(work, X, tau, nt, out)
+    out[IU], out[IS], out[8] = X[IU] + tau * X[IS], X[IS], X[8]
+
+
+@njit(**COMPILED)
+def _state_at(tay, n, d, X, tau, out, nt, work):
+    """Exact state after tau (within the Taylor range) from X, robot n, domain d: its
+    expansion (:func:`_expand`, ``nt`` terms) summed at tau."""
+    _expand(tay, n, d, X, nt, work)
+    _state_of(work, X, tau, out, nt)
+
+
+@njit(**COMPILED)
+def _coef(gr, n, d, g, X, work, out, nt):
+    """Taylor coefficients of guard g of domain d of robot n (its row on X in ``gr``) along
+    the expansion from X in ``work``, the first ``nt`` of them (the rest zero): the row's q
+    part on the terms of q, its q' part on those of q', u's on du/dt."""
+    s = 0.0
+    for j in range(NX):
+        s += gr[n, d, g, j] * X[j]
+    out[0] = s
+    # the expansion's terms, four values each, in a row: w_m at 4 m, w_m / (m + 1) after them
+    ex = work[W_ROW:WORK_ROWS].reshape((WORK_ROWS - W_ROW) * NTAY)
+    r0, r1, r2 = gr[n, d, g, 0], gr[n, d, g, 1], gr[n, d, g, 2]
+    r3, r4, r5 = gr[n, d, g, 3], gr[n, d, g, 4], gr[n, d, g, 5]
+    v = 4 * NTAY
+    for m in range(1, nt):
+        a, b = v + 4 * (m - 1), 4 * m
+        out[m] = (r0 * ex[a] + r1 * ex[a + 1] + r2 * ex[a + 2]) + (
+            r3 * ex[b] + r4 * ex[b + 1] + r5 * ex[b + 2]
+        )
+    for m in range(max(nt, 1), NTAY):
+        out[m] = 0.0
+    if nt > 1:
+        out[1] += gr[n, d, g, IU] * X[IS]
 
 
 @njit(**COMPILED, inline="always")
@@ -619,10 +651,12 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     cached = full  # the period's exponential (or its substep); else the Taylor series
     nt = _terms(hm, h)  # for the step and for any root in it
     for k in range(K):
+        expanded = not cached  # the expansion from Xs is in work (see _expand)
         if cached:
             _matvec(E, n, d, Xs, Xe)
         else:
-            _state_at(tb[TAY], n, d, Xs, h, Xe, nt)
+            _expand(tb[TAY], n, d, Xs, nt, work)
+            _state_of(work, Xs, h, Xe, nt)
         cross = 0  # bit g: guard g may cross in this step
         for g in range(ng):
             kind, tol = GK_[n, d, g], TOL[n, d, g]
@@ -639,7 +673,10 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
                     if Ds < 0 and De > 0 and _hermite_dip(Gs, Ge, Ds, De, h):
                         cross |= 1 << g
             elif k == 0 and abs(Gs) <= tol and kind != APEX:
-                _coef(tb[GRT], n, d, g, Xs, coef, nt)
+                if not expanded:
+                    _expand(tb[TAY], n, d, Xs, nt, work)
+                    expanded = True
+                _coef(R, n, d, g, Xs, work, coef, nt)
                 tau = _reentry(coef, h, tol)
                 if tau >= 0 and not (tau == 0.0 and _closed_twice(chat, _contact_of(kind))):
                     reentry[g] = tau
@@ -657,6 +694,8 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
                 Xs[i] = Xe[i]
             continue
         # the earliest root inside this step
+        if not expanded:
+            _expand(tb[TAY], n, d, Xs, nt, work)
         best_tau, best_g = -1.0, -1
         for g in range(ng):
             if not (cross >> g) & 1:
@@ -667,10 +706,10 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             elif Gs <= 0:
                 tau = 0.0
             elif Ge <= 0:
-                _coef(tb[GRT], n, d, g, Xs, coef, nt)
+                _coef(R, n, d, g, Xs, work, coef, nt)
                 tau = _root(coef, 0, 0.0, h)
             else:
-                _coef(tb[GRT], n, d, g, Xs, coef, nt)
+                _coef(R, n, d, g, Xs, work, coef, nt)
                 tau = _scan_root(coef, 0, h)
                 if tau < 0:
                     continue
@@ -683,7 +722,7 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             if record:
                 _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
             return OK
-        _state_at(tb[TAY], n, d, Xs, best_tau, Xv, _terms(hm, best_tau))
+        _state_of(work, Xs, best_tau, Xv, _terms(hm, best_tau))
         fs[0] += best_tau
         _fire(tb, n, best_g, Xv, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
         return OK
@@ -1017,7 +1056,7 @@ def run_batch(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, blocks):
         ev_f = np.empty((8, 14))
         ev_i = np.empty((8, 4), np.int64)
         rec = (np.empty(1), np.empty((1, 6)), np.empty(1), np.empty(1, np.int64))
-        work = np.empty((5, NTAY))
+        work = np.empty((WORK_ROWS, NTAY))
         lo, hi = b * N // blocks, (b + 1) * N // blocks
         _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo, hi, B,
                    robot, lane_d, k_next, rt, rc, ev_f, ev_i, rec, work)  # fmt: skip

@@ -7,12 +7,13 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 
-from hopper_description.model import HopperModel
+from hopper_description.model import Domain, HopperModel
 from hopper_description.parameters import default_params
 from hopper_sim import kernel
 from hopper_sim.fast import FastSimulator, simulate_batch, tables
-from hopper_sim.hybrid import HybridSimulator, ZeroOrderHold, apex_state
+from hopper_sim.hybrid import HybridSimulator, ZeroOrderHold, _Flow, apex_state
 
 PERIOD = 1e-3
 
@@ -121,13 +122,17 @@ def test_the_batch_lanes_end_bit_for_bit_where_each_robot_alone_does():
 @pytest.mark.parametrize("name", ["double", "single"])
 def test_the_taylor_terms_of_a_step_keep_the_series_exact(name):
     """A step takes only the Taylor terms its length needs (fewer than all for a period) and
-    lands where the whole series does, in every domain."""
-    tb = tables(HopperModel(default_params(name)), PERIOD)
+    lands where the whole series does, in every domain; the whole series is the exponential
+    of the flow (its rows of q come from those of q')."""
+    model = HopperModel(default_params(name))
+    tb = tables(model, PERIOD)
     rng = np.random.default_rng(3)
     out_part, out_full = np.zeros(kernel.NX), np.zeros(kernel.NX)
+    work = np.zeros((kernel.WORK_ROWS, kernel.NTAY))
     tay = tb[kernel.TAY][None]
     for d in range(6):
         hm = tb[kernel.HMAX][d]
+        A_bar = _Flow(model, Domain(d + 1), 0.0, 0.0).A_bar
         assert kernel._terms(hm, PERIOD) < kernel.NTAY
         for tau in (1e-7, 1e-4, PERIOD, hm):
             nt = kernel._terms(hm, tau)
@@ -135,27 +140,35 @@ def test_the_taylor_terms_of_a_step_keep_the_series_exact(name):
             assert rho_tau**nt / math.factorial(nt) < kernel.TAYLOR_TOL
             for _ in range(20):
                 X = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 2, 3), rng.normal(0, 200), 0, 1]
-                kernel._state_at(tay, 0, d, X, tau, out_part, nt)
-                kernel._state_at(tay, 0, d, X, tau, out_full, kernel.NTAY)
+                kernel._state_at(tay, 0, d, X, tau, out_part, nt, work)
+                kernel._state_at(tay, 0, d, X, tau, out_full, kernel.NTAY, work)
                 scale = np.abs(out_full[:6]).max()
                 np.testing.assert_allclose(out_part[:6], out_full[:6], rtol=0, atol=1e-15 * scale)
+                exact = scipy.linalg.expm(A_bar * tau) @ X
+                np.testing.assert_allclose(out_full, exact, rtol=0, atol=1e-14 * scale)
 
 
-def test_the_guard_coefficients_are_the_guards_taylor_rows_times_the_state():
-    """_coef: the first nt coefficients of every guard of every domain, the rest zero."""
-    tb = tables(HopperModel(default_params("double")), PERIOD)
-    grt = tb[kernel.GRT][None]
+def test_the_guard_coefficients_are_the_python_paths():
+    """_coef: the first nt Taylor coefficients of every guard of every domain along the
+    expansion of the state, as the Python integrator's guard Taylor rows give them (du/dt
+    not zero, to hold its term too); the rest zero."""
+    model = HopperModel(default_params("double"))
+    tb = tables(model, PERIOD)
+    tay, gr = tb[kernel.TAY][None], tb[kernel.GR][None]
     rng = np.random.default_rng(4)
     out = np.full(kernel.NTAY, np.nan)
+    work = np.zeros((kernel.WORK_ROWS, kernel.NTAY))
     for d in range(6):
+        flow = _Flow(model, Domain(d + 1), 0.0, 0.0)
         for g in range(int(tb[kernel.NG][d])):
-            for nt in (1, 7, 14, kernel.NTAY):
-                X = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 2, 3), rng.normal(0, 200), 0, 1]
-                kernel._coef(grt, 0, d, g, X, out, nt)
-                want = tb[kernel.GRT][d, g].T @ X
-                scale = np.abs(tb[kernel.GRT][d, g].T).dot(np.abs(X))
-                atol = 1e-14 * scale[:nt].max()
-                np.testing.assert_allclose(out[:nt], want[:nt], rtol=0, atol=atol)
+            for nt in (1, 2, 7, 14, kernel.NTAY):
+                X = np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 2, 3), rng.normal(0, 200, 2), 1]
+                kernel._state_at(tay, 0, d, X, 0.0, np.zeros(kernel.NX), nt, work)  # expands
+                kernel._coef(gr, 0, d, g, X, work, out, nt)
+                want = flow.RT[g] @ X
+                # rounding of sums of products as large as |row| |A_bar^m / m!| |X| each
+                scale = np.abs(flow.R[g]) @ np.abs(flow.T) @ np.abs(X)
+                assert (np.abs(out[:nt] - want[:nt]) <= 1e-14 * scale[:nt]).all(), (out, want)
                 assert (out[nt:] == 0.0).all()
 
 
