@@ -41,7 +41,7 @@ COMPILED = {"cache": True, "fastmath": FMA, "_nrt": False}
 
 NX = 9
 IU, IS = 6, 7
-NTAY = 20  # a multiple of 4: _coef sums the coefficients in vectors of four
+NTAY = 20
 MAX_RHO_H = 0.5  # spectral radius rho times the longest Taylor step (HMAX)
 # Terms of the Taylor series for a step tau: the fewest m with (rho tau)^m / m! < 1e-20, what
 # the longest step gets from its NTAY terms with a margin; a period of 1 ms needs 11 to 14.
