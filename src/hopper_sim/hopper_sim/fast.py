@@ -325,7 +325,8 @@ def run_stacked(tbs, x0s, forces, period, max_apex=-1, blocks=2):
     N = len(x0s)  # the first N robots of the tables
     if N > hot.shape[0]:
         raise ValueError(f"x0s: {N} states for {hot.shape[0]} robots' tables")
-    F = np.ascontiguousarray(np.asarray(forces, float).reshape(-1, np.shape(forces)[-1]))
+    F = np.asarray(forces, float)
+    F = np.ascontiguousarray(F.reshape(-1, F.shape[-1]))
     if len(F) not in (1, N):  # one row for all robots, or one per robot
         raise ValueError(f"forces: {len(F)} rows for {N} robots")
     X = np.zeros((N, NX))

@@ -138,6 +138,16 @@ V_ROW = W_ROW + 4  # w_m / (m + 1)
 WORK_ROWS = V_ROW + 4  # rows of the work array (NTAY values each)
 
 
+def _expansion_parts(context, builder, ty, work):
+    """Pointers to the expansion's two parts in the work array (rows W_ROW and V_ROW on)."""
+    i64 = ir.IntType(64)
+    w_a = context.make_array(ty)(context, builder, work)
+    return tuple(
+        cgutils.get_item_pointer(context, builder, ty, w_a, [i64(row), i64(0)])
+        for row in (W_ROW, V_ROW)
+    )
+
+
 @intrinsic
 def _expand(typingctx, tay, n, d, X, nt, work):
     """The first ``nt`` terms of the expansion of the flow of robot n's domain d from X into
@@ -160,9 +170,7 @@ def _expand(typingctx, tay, n, d, X, nt, work):
         for j in range(NX):
             at = cgutils.get_item_pointer(context, builder, sig.args[3], x_a, [i64(j)])
             xv.append(_vector_of(builder, builder.load(at), vt))
-        w_a = context.make_array(sig.args[5])(context, builder, args[5])
-        wbase = cgutils.get_item_pointer(context, builder, sig.args[5], w_a, [i64(W_ROW), i64(0)])
-        vbase = cgutils.get_item_pointer(context, builder, sig.args[5], w_a, [i64(V_ROW), i64(0)])
+        wbase, vbase = _expansion_parts(context, builder, sig.args[5], args[5])
         with cgutils.for_range(builder, nt) as loop:
             m = loop.index
             term = builder.gep(base, [builder.mul(m, i64(NX * 4))])
@@ -195,9 +203,7 @@ def _expanded_state(typingctx, work, X, tau, nt, out):
         vt = ir.VectorType(ir.DoubleType(), 4)
         fma = _vector_fma(builder, vt)
         tv = _vector_of(builder, tau, vt)
-        w_a = context.make_array(sig.args[0])(context, builder, args[0])
-        wbase = cgutils.get_item_pointer(context, builder, sig.args[0], w_a, [i64(W_ROW), i64(0)])
-        vbase = cgutils.get_item_pointer(context, builder, sig.args[0], w_a, [i64(V_ROW), i64(0)])
+        wbase, vbase = _expansion_parts(context, builder, sig.args[0], args[0])
         zero = ir.Constant(vt, [0.0] * 4)
         acc_v = cgutils.alloca_once_value(builder, zero)  # q': sum of tau^m w_m, m < nt
         acc_q = cgutils.alloca_once_value(builder, zero)  # (q - q0) / tau: m < nt - 1
@@ -249,10 +255,7 @@ def _coef(gr, n, d, g, X, work, out, nt):
     """Taylor coefficients of guard g of domain d of robot n (its row on X in ``gr``) along
     the expansion from X in ``work``, the first ``nt`` of them (the rest zero): the row's q
     part on the terms of q, its q' part on those of q', u's on du/dt."""
-    s = 0.0
-    for j in range(NX):
-        s += gr[n, d, g, j] * X[j]
-    out[0] = s
+    out[0] = _dot4(gr, n, d, g, X)
     # the expansion's terms, four values each, in a row: w_m at 4 m, w_m / (m + 1) after them
     ex = work[W_ROW:WORK_ROWS].reshape((WORK_ROWS - W_ROW) * NTAY)
     r0, r1, r2 = gr[n, d, g, 0], gr[n, d, g, 1], gr[n, d, g, 2]
