@@ -489,6 +489,24 @@ def test_lifecycle_gates_actuation(ros_env, ros):
             proc.kill()
 
 
+BOARD_LATE_LIMIT = 0.05  # the board emulator's own late periods on a quiet machine: 0.01-0.4 %
+
+
+def skip_unless_the_machine_kept_time(board: dict):
+    """A real-time run judges the loop only on a machine that ran the run's highest-priority
+    thread on time. That thread is the board emulator's (SCHED_FIFO above the bridge's), and it
+    counts its own periods that began more than a quarter period late. Beyond
+    ``BOARD_LATE_LIMIT`` of them the machine (a virtual CPU taken away for milliseconds) is
+    what the run measured, not the loop: the test is skipped with the figure. ``board``: the
+    emulator's summary."""
+    late = board["late_periods"] / max(board["periods"], 1)
+    if board.get("scheduler", "").startswith("SCHED_FIFO") and late > BOARD_LATE_LIMIT:
+        pytest.skip(
+            f"the machine kept no time: the board emulator, at SCHED_FIFO, began "
+            f"{100 * late:.1f} % of its periods late (quiet machine: under 0.5 %)"
+        )
+
+
 def run_bringup(env, tmp_path, name, *args):
     out = tmp_path / f"{name}.json"
     r = subprocess.run(
@@ -570,9 +588,9 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
     """Real time, 500 Hz, PD on y with the delay lead, the emulator corrupting, duplicating and
-    losing frames: the robot keeps hopping (a loose bound: the shared 2-core machine's
-    scheduling shows in the apex; the figures are in the notes), and the bridge drops and
-    counts what the emulator spoiled."""
+    losing frames: the robot keeps hopping (a loose bound: one period of slack, and the shared
+    2-core machine's scheduling shows in the apex; docs/benchmarks.md has the figures), and the
+    bridge drops and counts what the emulator spoiled."""
     emu = tmp_path / "emulator.json"
     hw = run_bringup(
         ros_env,
@@ -588,10 +606,11 @@ def test_real_time_hardware_backend_keeps_hopping(ros_env, tmp_path):
         "1",
         f"--emulator-args=--corrupt 0.01 --duplicate 0.01 --loss 0.005 --summary {emu}",
     )
+    faults = json.loads(emu.read_text())
+    skip_unless_the_machine_kept_time(faults)
     true = apexes(hw, "apex_clearance_true_m")
     assert len(true) >= 9
     assert min(true.values()) > 0.1 and np.mean(list(true.values())) > 0.2, true
-    faults = json.loads(emu.read_text())
     link = hw["diagnostics"]["hopper_bridge: link"]["values"]
     assert faults["tx_corrupted"] > 0 and faults["tx_duplicated"] > 0
     assert int(link["rx_auth"]) + int(link["rx_malformed"]) + int(link["rx_session"]) > 0

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 from test_graph import assert_ok, bringup, true_apexes
-from test_hardware import hardware_backend
+from test_hardware import hardware_backend, skip_unless_the_machine_kept_time
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +70,7 @@ def test_real_time_hardware_backend_holds_every_apex_within_a_centimetre(
     after hop 5 within 1 cm of 0.3 m unless the board counted the stall that moved it (and
     then the robot recovers), and (nearly) every period answered on schedule."""
     s = bringup(ros_env, traj_dir, tmp_path, "--hops", "20", *hardware_backend())
+    skip_unless_the_machine_kept_time(s["board"])
     assert_ok(s)
     assert s["loop"] == "chained" and s["actuation_periods"] >= 1
     true = [h for _, h in true_apexes(s, after=5) if h is not None]

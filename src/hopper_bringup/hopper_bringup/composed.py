@@ -31,24 +31,40 @@ from hopper_sim.sim_node import SimulatorNode
 ROBOT = {"sim": SimulatorNode, "hardware": BridgeNode}
 
 
-def chain_of(estimator: EstimatorNode, controller: ControllerNode):
-    """The per-sample call the robot interface makes: (stamp, t, q, q', u) -> Command or None
-    (None until both nodes have their parameters and trajectory)."""
-    held: list[ControlChain | None] = [None]
+class ChainStep:
+    """The per-sample call the robot interface makes, ``(stamp, t, q, q', u) -> Command``
+    (None until both nodes have their parameters and trajectory), and ``publish()``: the
+    period's hop_state, hop_events and actuator/command, which the interface calls once the
+    command is on its way (introspection never delays the answer)."""
 
-    def step(stamp, t, pos, vel, u):
-        est, ctl = estimator.core, controller.ctl
+    def __init__(self, estimator: EstimatorNode, controller: ControllerNode):
+        self.estimator, self.controller = estimator, controller
+        self._chain: ControlChain | None = None
+        self._pending = None  # (estimate, repeated, stamp, u, command) not yet published
+
+    def __call__(self, stamp, t, pos, vel, u):
+        est, ctl = self.estimator.core, self.controller.ctl
         if est is None or ctl is None:
             return None
-        chain = held[0]
+        chain = self._chain
         if chain is None or chain.estimator is not est or chain.controller is not ctl:
-            chain = held[0] = ControlChain(est, ctl)  # new parameters: new cores
+            chain = self._chain = ControlChain(est, ctl)  # new parameters: new cores
         out, cmd, repeated = chain.update(t, pos, vel, u, time.monotonic())
-        estimator.publish_estimate(out, repeated, stamp, u)
-        controller.publish_command(cmd, stamp)
+        self._pending = (out, repeated, stamp, u, cmd)
         return cmd
 
-    return step
+    def publish(self):
+        """Publish what the last call answered (once)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            out, repeated, stamp, u, cmd = pending
+            self.estimator.publish_estimate(out, repeated, stamp, u)
+            self.controller.publish_command(cmd, stamp)
+
+
+def chain_of(estimator: EstimatorNode, controller: ControllerNode) -> ChainStep:
+    """The control chain of the estimator and controller nodes, as the robot interface calls it."""
+    return ChainStep(estimator, controller)
 
 
 def make_robot(cls, made: dict, params: dict):

@@ -154,6 +154,7 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "peer_port": o.board_port,
             "local_port": o.bridge_port,
             "actuation_delay_periods": o.actuation_periods,
+            "control_period": o.control_period,
             "rt_priority": o.rt_priority,
         }
         if o.key_file:

@@ -105,7 +105,8 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
-        self.create_timer(0.01, self.check_timeout)
+        if not chained:  # chained: the robot interface's watchdogs cover a loop that stops
+            self.create_timer(0.01, self.check_timeout)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def load(self, clearance: float):

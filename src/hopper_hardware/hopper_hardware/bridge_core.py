@@ -45,6 +45,7 @@ COUNTERS = (
     "rx_duplicate",  # seen already (a replay inside the window)
     "rx_lost",  # sequence gaps
     "sensor_dropout",  # a channel the board marks invalid
+    "samples_superseded",  # a newer sample followed before it could be answered in time
     "commands",
     "cmd_rejected_nonfinite",
     "cmd_clamped_peak",
@@ -73,6 +74,7 @@ class BridgeConfig:
     # The board applies the answer to sample k at the start of period k + delay (wire v2): a
     # constant actuation delay the controller knows; 0 = as soon as it arrives (lockstep).
     actuation_delay_periods: int = 2
+    period: float = 1e-3  # [s] the board's sample period
 
 
 @dataclass
@@ -114,6 +116,12 @@ class BridgeCore:
         # Published stamp [10 us] -> sensor sequence (10 us: a stamp that went through a
         # message and back may differ in its last microsecond; samples are a period apart).
         self._seq_of_stamp: dict[int, int] = {}
+
+    def answerable(self, sample: Sample, now: float) -> bool:
+        """Whether an answer to ``sample`` begun at ``now`` [s] (bridge clock) still acts in
+        time: the board applies it at the start of period k + actuation_delay_periods, so its
+        age must leave a period for the answer to be computed and carried."""
+        return now - sample.stamp < (self.cfg.actuation_delay_periods - 1) * self.cfg.period
 
     # -- receive ---------------------------------------------------------------------------
     def receive(self, data: bytes, addr, now: float) -> Sample | None:

@@ -26,7 +26,8 @@ Parameters: model, parameter_file, every field of the robot's parameter table (a
 as --params-file), peer_host, peer_port, local_host, local_port,
   watchdog_timeout [s],
   link_timeout [s], spring_sensor, actuation_delay_periods (the board applies the answer to
-  sample k at the start of period k + this; 0 = at once), autostart (configure + activate).
+  sample k at the start of period k + this; 0 = at once), control_period [s] (the board's
+  sample period), autostart (configure + activate).
 """
 
 from __future__ import annotations
@@ -101,12 +102,15 @@ class BridgeNode(LifecycleNode):
         self.delay = declare(
             self, "actuation_delay_periods", 2, "sample to applied [periods]", (0, 20)
         )
+        self.period = declare(
+            self, "control_period", 1e-3, "the board's sample period [s]", (1e-4, 0.02)
+        )
         self.rt_priority = declare(
             self, "rt_priority", 0, "SCHED_FIFO priority of the receive thread, 0: none", (0, 99)
         )
         self.rt_status: dict[str, str] = {}
         self.chain = chain  # a control chain answering every sample in this process, or None
-        self.timing = PeriodTiming(1e-3)
+        self.timing = PeriodTiming(self.period)
         self._wall_minus_mono = time.time() - time.monotonic()
         autostart = declare(self, "autostart", False, "configure and activate at start")
         self.core: BridgeCore | None = None
@@ -170,6 +174,7 @@ class BridgeNode(LifecycleNode):
             link_timeout=self.link_timeout,
             spring_sensor=self.spring_sensor,
             actuation_delay_periods=self.delay,
+            period=self.period,
         )
         self.core = BridgeCore(params, cfg, key)
         try:
@@ -286,7 +291,14 @@ class BridgeNode(LifecycleNode):
             pass  # board not there (or the socket just closed): the link monitor reports it
 
     def _receive_loop(self):
-        """Sensor frames are published as they arrive (no executor hop: less latency)."""
+        """Sensor frames are answered and published as they arrive (no executor hop).
+
+        Every datagram waiting is read (the link's counters and session see each one). With a
+        control chain, the samples are answered in order, except one that a newer sample
+        already follows and whose answer could no longer act in time
+        (:meth:`BridgeCore.answerable`): computing it would delay the newer one's, so a loop
+        behind its board catches up at once instead of period by period. It is counted as
+        ``samples_superseded``; the estimator bridges the gap by prediction."""
         # The GIL's default 5 ms switch interval would let a busy executor thread delay a frame
         # by up to five control periods.
         sys.setswitchinterval(2e-4)
@@ -303,40 +315,57 @@ class BridgeNode(LifecycleNode):
                 next_tick = now + 0.002
             try:
                 ready, _, _ = select.select([sock], [], [], 0.002)
-                if not ready:
-                    continue
-                data, addr = sock.recvfrom(2048)
             except OSError:
                 continue
-            now = self._now()
-            with self._lock:
-                core = self.core
-                sample = None if core is None else core.receive(data, addr, now)
-            if sample is None:
+            if not ready:
                 continue
-            if not (math.isfinite(sample.positions[0]) and math.isfinite(sample.positions[1])):
-                continue
-            stamp = time_msg(sample.stamp + wall_minus_mono)
-            self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
-            if self.chain is not None:
-                self._answer(sample, stamp, now)
+            sample, arrived = None, 0.0
+            while True:  # everything waiting, oldest first
+                try:
+                    data, addr = sock.recvfrom(2048, socket.MSG_DONTWAIT)
+                except OSError:  # BlockingIOError: nothing more waiting
+                    break
+                now = self._now()
+                with self._lock:
+                    core = self.core
+                    got = None if core is None else core.receive(data, addr, now)
+                if got is None:
+                    continue
+                if not (math.isfinite(got.positions[0]) and math.isfinite(got.positions[1])):
+                    continue
+                if self.chain is None:  # the topic loop: every sample, for its estimator
+                    stamp = time_msg(got.stamp + wall_minus_mono)
+                    self.pub_js.publish(joint_state_msg(stamp, got.positions, NAN3, got.force))
+                    continue
+                if sample is not None:  # a newer one follows: answer it only if in time
+                    if core.answerable(sample, now):
+                        self._answer(sample, time_msg(sample.stamp + wall_minus_mono), arrived)
+                    else:
+                        core.counters["samples_superseded"] += 1
+                sample, arrived = got, now
+            if sample is not None:
+                self._answer(sample, time_msg(sample.stamp + wall_minus_mono), arrived)
 
     def _answer(self, sample, stamp, arrived: float):
-        """The control chain's answer to a sample, sent at once (no DDS hop)."""
+        """The control chain's answer to a sample, sent at once (no DDS hop); the period's
+        topics are published after it is on its way."""
         cmd = self.chain(stamp, sample.stamp, sample.positions, NAN3, sample.force)
+        if cmd is not None:
+            force = cmd.force if cmd.enabled else 0.0
+            with self._lock:
+                core = self.core
+                if core is None:
+                    return
+                frame = core.command(force, self._now(), False, answers=sample.stamp)
+                peer = (core.cfg.peer_host, core.cfg.peer_port)
+            self._send(frame, peer)
+        done = self._now()
+        self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
+        self.chain.publish()
         if cmd is None:
             return
-        force = cmd.force if cmd.enabled else 0.0
-        with self._lock:
-            core = self.core
-            if core is None:
-                return
-            frame = core.command(force, self._now(), False, answers=sample.stamp)
-            peer = (core.cfg.peer_host, core.cfg.peer_port)
-        self._send(frame, peer)
-        done = self._now()
         self.timing.record(arrived - sample.stamp, done - arrived)
-        self.timing.collect_if_slack(1e-3 - (done - arrived))
+        self.timing.collect_if_slack(self.period - (self._now() - arrived))
 
     def on_command(self, msg: ActuatorCommand):
         force = msg.force if msg.mode == ActuatorCommand.MODE_FORCE else 0.0

@@ -477,6 +477,23 @@ def test_command_names_the_sample_it_answers_and_the_delay():
     assert safe.delay == 0 and safe.flags & C_SAFE
 
 
+def test_a_sample_is_answerable_while_its_answer_can_still_act():
+    """The board applies the answer to sample k at the start of period k + delay: begun later
+    than (delay - 1) periods after the sample, the answer comes too late to act."""
+    for delay, period in ((3, 1e-3), (2, 2e-3)):
+        core = active_core(
+            actuation_delay_periods=delay, period=period, watchdog_timeout=1e9, link_timeout=1e9
+        )
+        s = core.receive(sensor(2), PEER, 0.010)
+        last = (delay - 1) * period
+        assert core.answerable(s, s.stamp)
+        assert core.answerable(s, s.stamp + 0.99 * last)
+        assert not core.answerable(s, s.stamp + 1.01 * last)
+    core = active_core(actuation_delay_periods=1, watchdog_timeout=1e9, link_timeout=1e9)
+    s = core.receive(sensor(2), PEER, 0.010)
+    assert not core.answerable(s, s.stamp)  # one period: the next sample is already its time
+
+
 def board_command(seq, ma, echo, delay, flags=C_ENABLE):
     """A command of the board's session (``seq`` as the bridge numbers its frames)."""
     bl = _NOW["bl"]

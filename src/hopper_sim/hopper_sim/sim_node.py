@@ -227,6 +227,7 @@ class SimulatorNode(Node):
                 else:
                     self._chain_answered = True
                     core.command_for(cmd.force, cmd.enabled, core.k)
+                self.chain.publish()
             self.publish_events(core.step())
 
     def publish_events(self, events):
