@@ -10,7 +10,10 @@ and reports medians over the runs:
    chain in the bridge's process, open loop and with PD on y;
 4. the simulator in real time over topics (every node its own process, answers two periods
    late by schedule);
-5. the control-loop host in lockstep (as fast as it goes, all topics published).
+5. the control-loop host in lockstep (as fast as it goes, all topics published);
+6. the hardware backend of 3. again while ``bench/stall_injector.py`` takes each CPU away for
+   0.2-4 ms about every 10 ms at SCHED_FIFO 99 (a virtual CPU descheduled by its host): how
+   the loop rides out stalls it cannot prevent, against 3. in the same run.
 
 Per run: mean, min and max of the true apex over hops 5..N and the difference of the mean to
 its lockstep baseline; the robot loop's late periods (its start more than a quarter period
@@ -37,7 +40,31 @@ BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 TRAJ = ROOT / "out/trajectories"
 
 
-def bringup(args: list[str], hops: int, port_base: int) -> dict:
+INJECTOR = ROOT / "bench/stall_injector.py"
+
+
+def bringup(args: list[str], hops: int, port_base: int, stalls: bool = False) -> dict:
+    """One bringup run's summary; ``stalls``: with the stall injector running throughout (its
+    own figures under "stalls")."""
+    injector = None
+    if stalls:
+        injector = subprocess.Popen(
+            [sys.executable, str(INJECTOR), "--seed", str(port_base)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+    try:
+        s = _bringup(args, hops, port_base)
+    finally:
+        if injector is not None:
+            injector.terminate()
+            taken, _ = injector.communicate(timeout=30)
+    if injector is not None:
+        s["stalls"] = json.loads(taken) if injector.returncode == 0 else None
+    return s
+
+
+def _bringup(args: list[str], hops: int, port_base: int) -> dict:
     out = Path(tempfile.mkdtemp()) / "run.json"
     cmd = [str(BRINGUP), "--hops", str(hops), "--trajectory-dir", str(TRAJ), "--json", str(out)]
     if "hardware" in args:
@@ -82,6 +109,11 @@ def figures(s: dict, first_hop: int = 5) -> dict:
         # Simulated over wall time (the simulator's stamps; a board's are wall-clock).
         "speed_x_realtime": sim_t / s["wall_s"] if not board else 1.0,
         "ok": s["ok"],
+        **(
+            {"stall_taken_fraction": statistics.fmean(c["taken_fraction"] for c in st["cpus"])}
+            if (st := s.get("stalls"))
+            else {}
+        ),
     }
 
 
@@ -115,6 +147,8 @@ CONFIGS = {
     "realtime_sim_topics": ["--mode", "realtime", "--loop", "topics"],
     "lockstep_host_chained": ["--mode", "lockstep", "--loop", "chained", "--no-evaluate"],
 }
+# Configurations run again under the stall injector, beside their run without it.
+STALLED = ("realtime_hardware_open_loop", "realtime_hardware_pd")
 
 
 def main():
@@ -130,10 +164,13 @@ def main():
 
     ensure_trajectory(TRAJ, HopperModel(default_params("double")), 0.3, log=lambda s: None)
     results = {}
-    for i, (name, args) in enumerate(CONFIGS.items()):
+    plan = [(name, args, False) for name, args in CONFIGS.items()]
+    plan += [(f"{name}_stalls", CONFIGS[name], True) for name in STALLED]
+    for i, (name, args, stalls) in enumerate(plan):
         if a.only and name not in a.only:
             continue
-        runs = [figures(bringup(args, a.hops, 27100 + 10 * i + 2 * r)) for r in range(a.runs)]
+        ports = (27100 + 10 * i + 2 * r for r in range(a.runs))
+        runs = [figures(bringup(args, a.hops, port, stalls)) for port in ports]
         results[name] = median_of(runs)
         m = results[name]
         print(
@@ -149,6 +186,8 @@ def main():
         ("realtime_hardware_open_loop", "lockstep_hardware"),
         ("realtime_hardware_pd", "lockstep_hardware_pd"),
         ("realtime_sim_topics", "lockstep_sim"),
+        ("realtime_hardware_open_loop_stalls", "lockstep_hardware"),
+        ("realtime_hardware_pd_stalls", "lockstep_hardware_pd"),
     ):
         if rt in results and base in results:
             d = results[rt]["apex_mean_m"] - results[base]["apex_mean_m"]

@@ -17,7 +17,7 @@ colcon test --event-handlers console_direct+ --return-code-on-test-failure \
 colcon test-result --verbose || status=1
 
 echo "=== system tests (tests/) ==="
-python -m pytest tests -q -p no:cacheprovider --junitxml=build/system-tests.xml || status=1
+python -m pytest tests -q -rs -p no:cacheprovider --junitxml=build/system-tests.xml || status=1
 
 if [ "$status" -ne 0 ]; then
   echo "TESTS FAILED" >&2

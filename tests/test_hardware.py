@@ -492,15 +492,15 @@ def test_lifecycle_gates_actuation(ros_env, ros):
 BOARD_LATE_LIMIT = 0.05  # the board emulator's own late periods on a quiet machine: 0.01-0.4 %
 
 
-def skip_unless_the_machine_kept_time(board: dict):
+def skip_unless_the_machine_kept_time(board: dict, limit: float = BOARD_LATE_LIMIT):
     """A real-time run judges the loop only on a machine that ran the run's highest-priority
     thread on time. That thread is the board emulator's (SCHED_FIFO above the bridge's), and it
-    counts its own periods that began more than a quarter period late. Beyond
-    ``BOARD_LATE_LIMIT`` of them the machine (a virtual CPU taken away for milliseconds) is
+    counts its own periods that began more than a quarter period late. Beyond ``limit`` of
+    them the machine (a virtual CPU taken away for milliseconds) is
     what the run measured, not the loop: the test is skipped with the figure. ``board``: the
     emulator's summary."""
     late = board["late_periods"] / max(board["periods"], 1)
-    if board.get("scheduler", "").startswith("SCHED_FIFO") and late > BOARD_LATE_LIMIT:
+    if board.get("scheduler", "").startswith("SCHED_FIFO") and late > limit:
         pytest.skip(
             f"the machine kept no time: the board emulator, at SCHED_FIFO, began "
             f"{100 * late:.1f} % of its periods late (quiet machine: under 0.5 %)"

@@ -2,8 +2,13 @@
 in the robot interface's process, commands applied on a fixed schedule), and lockstep stays
 deterministic whichever way the loop is wired."""
 
+import json
 import math
 import os
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,6 +94,49 @@ def test_real_time_hardware_backend_holds_every_apex_within_a_centimetre(
     board = s["board"]
     unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]
     assert unanswered < 0.05, board  # loose: a shared CI machine; the benchmark has the figure
+
+
+INJECTOR = Path(__file__).resolve().parents[1] / "bench/stall_injector.py"
+
+
+@pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
+def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_dir, tmp_path):
+    """1 kHz open loop against the board emulator while each CPU is taken away for 0.2-4 ms
+    about every 12 ms (a sixth of its time), above every thread of the graph
+    (``bench/stall_injector.py``, as an overloaded host deschedules a virtual CPU): the loop
+    catches up at once after each stall instead of answering late for periods after it, so
+    nearly every period is answered on schedule (0.02-1.2 % not, in eight runs), the apexes
+    after hop 5 stay at 0.3 m (median error under 3 mm) and no hop collapses. (A loop that
+    works off its backlog sample by sample answers 3.5-5.2 % of the periods late here, its
+    lowest apex 0.17-0.29 m.) A stall longer than the actuation delay can still cost a hop
+    some centimetres: the bound is on the median, not every hop."""
+    injector = subprocess.Popen(
+        [sys.executable, str(INJECTOR), "--seed", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(0.5)
+    if injector.poll() == 3:  # no right to SCHED_FIFO: it could not take a CPU from the loop
+        pytest.skip(injector.communicate()[1].strip())
+    try:
+        s = bringup(ros_env, traj_dir, tmp_path, "--hops", "20", *hardware_backend())
+    finally:
+        injector.terminate()
+        taken, _ = injector.communicate(timeout=30)
+    stalls = json.loads(taken)
+    assert all(c["stalls"] > 300 for c in stalls["cpus"]), stalls  # it did stall the CPUs
+    # The stalls make the board itself late on about 3 % of its periods: more is the machine.
+    skip_unless_the_machine_kept_time(s["board"], limit=0.08)
+    assert_ok(s)
+    true = [h for _, h in true_apexes(s, after=5) if h is not None]
+    assert len(true) >= 14, s["hops"]
+    assert np.median(np.abs(np.array(true) - 0.3)) < 0.003 and min(true) > 0.2, true
+    board = s["board"]
+    unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]
+    assert unanswered < 0.025, board
+    link = s["diagnostics"]["hopper_bridge: link"]["values"]
+    assert int(link["samples_superseded"]) > 0, link  # it did fall behind, and caught up
 
 
 def test_lockstep_is_deterministic_and_the_chain_equals_the_topic_loop(ros_env, traj_dir, tmp_path):

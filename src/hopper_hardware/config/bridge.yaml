@@ -13,3 +13,4 @@ hopper_bridge:
     link_timeout: 0.05        # s, no sensor frame: link lost, driver disabled
     spring_sensor: true
     actuation_delay_periods: 2
+    control_period: 0.001     # s, the board's sample period
