@@ -12,7 +12,7 @@ and reports medians over the runs:
    late by schedule);
 5. the control-loop host in lockstep (as fast as it goes, all topics published);
 6. the hardware backend of 3. again while ``bench/stall_injector.py`` takes each CPU away for
-   0.2-4 ms about every 10 ms at SCHED_FIFO 99 (a virtual CPU descheduled by its host): how
+   0.2-4 ms about every 12 ms at SCHED_FIFO 99 (a virtual CPU descheduled by its host): how
    the loop rides out stalls it cannot prevent, against 3. in the same run.
 
 Per run: mean, min and max of the true apex over hops 5..N and the difference of the mean to
@@ -43,18 +43,26 @@ TRAJ = ROOT / "out/trajectories"
 INJECTOR = ROOT / "bench/stall_injector.py"
 
 
-def bringup(args: list[str], hops: int, port_base: int, stalls: bool = False) -> dict:
+def bringup(
+    args: list[str],
+    hops: int,
+    port_base: int,
+    stalls: bool = False,
+    root: Path = ROOT,
+    seed: int | None = None,
+) -> dict:
     """One bringup run's summary; ``stalls``: with the stall injector running throughout (its
-    own figures under "stalls")."""
+    own figures under "stalls"), seeded with ``seed`` (default ``port_base``); ``root``: the
+    workspace whose bringup runs."""
     injector = None
     if stalls:
         injector = subprocess.Popen(
-            [sys.executable, str(INJECTOR), "--seed", str(port_base)],
+            [sys.executable, str(INJECTOR), "--seed", str(port_base if seed is None else seed)],
             stdout=subprocess.PIPE,
             text=True,
         )
     try:
-        s = _bringup(args, hops, port_base)
+        s = _bringup(args, hops, port_base, root)
     finally:
         if injector is not None:
             injector.terminate()
@@ -64,9 +72,17 @@ def bringup(args: list[str], hops: int, port_base: int, stalls: bool = False) ->
     return s
 
 
-def _bringup(args: list[str], hops: int, port_base: int) -> dict:
+def _bringup(args: list[str], hops: int, port_base: int, root: Path) -> dict:
     out = Path(tempfile.mkdtemp()) / "run.json"
-    cmd = [str(BRINGUP), "--hops", str(hops), "--trajectory-dir", str(TRAJ), "--json", str(out)]
+    cmd = [
+        str(root / BRINGUP.relative_to(ROOT)),
+        "--hops",
+        str(hops),
+        "--trajectory-dir",
+        str(TRAJ),
+        "--json",
+        str(out),
+    ]
     if "hardware" in args:
         cmd += ["--board-port", str(port_base), "--bridge-port", str(port_base + 1)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(160 + os.getpid() % 40))

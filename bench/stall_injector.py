@@ -3,7 +3,8 @@ hypervisor does when it deschedules a virtual CPU, or an interrupt storm on a re
 
 One process per CPU, pinned to it at SCHED_FIFO 99 (above every thread of the graph, the board
 emulator's included): it sleeps an exponential time of mean ``--mean-gap`` [s], then spins for
-a uniform ``--stall`` range [ms], over and over. The same ``--seed`` gives the same schedule.
+a uniform ``--stall`` range [ms], over and over (by default a stall of 2.1 ms about every
+12 ms: a sixth of each CPU). The same ``--seed`` gives the same schedule.
 Without the right to SCHED_FIFO it says so and exits with code 3 (a stall at normal priority
 would not take the CPU from a real-time thread). On SIGTERM or SIGINT it prints one JSON line:
 stalls per CPU and the fraction of time taken.
