@@ -167,18 +167,23 @@ CONFIGS = {
 STALLED = ("realtime_hardware_open_loop", "realtime_hardware_pd")
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--hops", type=int, default=50)
-    ap.add_argument("--runs", type=int, default=3)
-    ap.add_argument("--only", nargs="*", help="configurations to run (default: all)")
-    a = ap.parse_args()
+def ensure_default_trajectory() -> None:
+    """The double-spring robot's 0.3 m trajectory in TRAJ (optimized once)."""
     sys.path.insert(0, str(ROOT / "src"))
     from hopper_description.model import HopperModel
     from hopper_description.parameters import default_params
     from hopper_planning.optimize import ensure_trajectory
 
     ensure_trajectory(TRAJ, HopperModel(default_params("double")), 0.3, log=lambda s: None)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--hops", type=int, default=50)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--only", nargs="*", help="configurations to run (default: all)")
+    a = ap.parse_args()
+    ensure_default_trajectory()
     results = {}
     plan = [(name, args, False) for name, args in CONFIGS.items()]
     plan += [(f"{name}_stalls", CONFIGS[name], True) for name in STALLED]

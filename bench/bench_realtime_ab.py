@@ -23,7 +23,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_realtime import CONFIGS, ROOT, TRAJ, bringup, figures
+from bench_realtime import CONFIGS, ROOT, bringup, ensure_default_trajectory, figures
 
 KEYS = ("unanswered_fraction", "apex_min_m", "apex_mean_m", "board_late_fraction")
 
@@ -47,12 +47,7 @@ def main():
     ap.add_argument("--hops", type=int, default=20)
     ap.add_argument("--no-stalls", action="store_true", help="without the stall injector")
     a = ap.parse_args()
-    sys.path.insert(0, str(ROOT / "src"))
-    from hopper_description.model import HopperModel
-    from hopper_description.parameters import default_params
-    from hopper_planning.optimize import ensure_trajectory
-
-    ensure_trajectory(TRAJ, HopperModel(default_params("double")), 0.3, log=lambda s: None)
+    ensure_default_trajectory()
     tmp = Path(tempfile.mkdtemp(prefix="hopper-base-")) / "ws"
     try:
         print(f"building {a.base} in {tmp}", flush=True)
