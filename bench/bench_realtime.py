@@ -35,12 +35,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).parent))
+from stall_injector import Injected
+
 ROOT = Path(__file__).resolve().parents[1]
 BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
 TRAJ = ROOT / "out/trajectories"
-
-
-INJECTOR = ROOT / "bench/stall_injector.py"
 
 
 def bringup(
@@ -54,21 +54,11 @@ def bringup(
     """One bringup run's summary; ``stalls``: with the stall injector running throughout (its
     own figures under "stalls"), seeded with ``seed`` (default ``port_base``); ``root``: the
     workspace whose bringup runs."""
-    injector = None
-    if stalls:
-        injector = subprocess.Popen(
-            [sys.executable, str(INJECTOR), "--seed", str(port_base if seed is None else seed)],
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-    try:
+    if not stalls:
+        return _bringup(args, hops, port_base, root)
+    with Injected(port_base if seed is None else seed) as injected:
         s = _bringup(args, hops, port_base, root)
-    finally:
-        if injector is not None:
-            injector.terminate()
-            taken, _ = injector.communicate(timeout=30)
-    if injector is not None:
-        s["stalls"] = json.loads(taken) if injector.returncode == 0 else None
+    s["stalls"] = injected.figures
     return s
 
 

@@ -7,7 +7,7 @@ a uniform ``--stall`` range [ms], over and over (by default a stall of 2.1 ms ab
 12 ms: a sixth of each CPU). The same ``--seed`` gives the same schedule.
 Without the right to SCHED_FIFO it says so and exits with code 3 (a stall at normal priority
 would not take the CPU from a real-time thread). On SIGTERM or SIGINT it prints one JSON line:
-stalls per CPU and the fraction of time taken.
+stalls per CPU and the fraction of time taken. :class:`Injected` runs it around a block.
 
     python bench/stall_injector.py [--cpus 0 1] [--mean-gap 0.01] [--stall 0.2 4] [--seed 0]
 """
@@ -20,6 +20,7 @@ import multiprocessing as mp
 import os
 import random
 import signal
+import subprocess
 import sys
 import time
 
@@ -41,6 +42,36 @@ def _stall_cpu(cpu: int, mean_gap: float, lo: float, hi: float, seed: int, out) 
         taken += time.monotonic() - start
         n += 1
     out.put({"cpu": cpu, "stalls": n, "taken_fraction": taken / (time.monotonic() - t0)})
+
+
+class Injected:
+    """The injector, in a process of its own, around a ``with`` block (default settings,
+    ``seed``). ``refused``: why it could not take the CPUs (no SCHED_FIFO), else None; after
+    the block, ``figures``: its JSON line as a dict (None if it was refused)."""
+
+    def __init__(self, seed: int = 0):
+        self.seed = seed
+        self.refused: str | None = None
+        self.figures: dict | None = None
+
+    def __enter__(self) -> Injected:
+        self._proc = subprocess.Popen(
+            [sys.executable, __file__, "--seed", str(self.seed)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(0.5)  # its SCHED_FIFO check, and the stalls under way
+        if self._proc.poll() == 3:
+            self.refused = self._proc.communicate()[1].strip()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._proc.poll() is None:
+            self._proc.terminate()
+        out, _ = self._proc.communicate(timeout=30)
+        if self._proc.returncode == 0:
+            self.figures = json.loads(out)
 
 
 def main(argv=None) -> int:

@@ -496,9 +496,8 @@ def skip_unless_the_machine_kept_time(board: dict, limit: float = BOARD_LATE_LIM
     """A real-time run judges the loop only on a machine that ran the run's highest-priority
     thread on time. That thread is the board emulator's (SCHED_FIFO above the bridge's), and it
     counts its own periods that began more than a quarter period late. Beyond ``limit`` of
-    them the machine (a virtual CPU taken away for milliseconds) is
-    what the run measured, not the loop: the test is skipped with the figure. ``board``: the
-    emulator's summary."""
+    them the machine (a virtual CPU taken away for milliseconds) is what the run measured, not
+    the loop: the test is skipped with the figure. ``board``: the emulator's summary."""
     late = board["late_periods"] / max(board["periods"], 1)
     if board.get("scheduler", "").startswith("SCHED_FIFO") and late > limit:
         pytest.skip(

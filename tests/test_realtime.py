@@ -2,18 +2,18 @@
 in the robot interface's process, commands applied on a fixed schedule), and lockstep stays
 deterministic whichever way the loop is wired."""
 
-import json
 import math
 import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from test_graph import assert_ok, bringup, true_apexes
 from test_hardware import hardware_backend, skip_unless_the_machine_kept_time
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from stall_injector import Injected
 
 
 @pytest.fixture(scope="module")
@@ -96,9 +96,6 @@ def test_real_time_hardware_backend_holds_every_apex_within_a_centimetre(
     assert unanswered < 0.05, board  # loose: a shared CI machine; the benchmark has the figure
 
 
-INJECTOR = Path(__file__).resolve().parents[1] / "bench/stall_injector.py"
-
-
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_dir, tmp_path):
     """1 kHz open loop against the board emulator while each CPU is taken away for 0.2-4 ms
@@ -108,21 +105,11 @@ def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_d
     answering (under 5 % of the periods unanswered; 0.02-2.7 % seen), the apexes after hop 5
     stay at 0.3 m (median error under 5 mm) and no hop collapses. A stall longer than the
     actuation delay can still cost a hop some centimetres: the bound is on the median."""
-    injector = subprocess.Popen(
-        [sys.executable, str(INJECTOR), "--seed", "1"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(0.5)
-    if injector.poll() == 3:  # no right to SCHED_FIFO: it could not take a CPU from the loop
-        pytest.skip(injector.communicate()[1].strip())
-    try:
+    with Injected(seed=1) as injected:
+        if injected.refused:  # no right to SCHED_FIFO: it could not take a CPU from the loop
+            pytest.skip(injected.refused)
         s = bringup(ros_env, traj_dir, tmp_path, "--hops", "20", *hardware_backend())
-    finally:
-        injector.terminate()
-        taken, _ = injector.communicate(timeout=30)
-    stalls = json.loads(taken)
+    stalls = injected.figures
     assert all(c["stalls"] > 300 for c in stalls["cpus"]), stalls  # it did stall the CPUs
     # The stalls make the board itself late on about 3 % of its periods: more is the machine.
     skip_unless_the_machine_kept_time(s["board"], limit=0.08)

@@ -62,15 +62,10 @@ class ChainStep:
             self.controller.publish_command(cmd, stamp)
 
 
-def chain_of(estimator: EstimatorNode, controller: ControllerNode) -> ChainStep:
-    """The control chain of the estimator and controller nodes, as the robot interface calls it."""
-    return ChainStep(estimator, controller)
-
-
 def make_robot(cls, made: dict, params: dict):
     """The robot interface with the chain of the estimator and controller made before it;
     the estimator builds its filter for the robot's measured subset ahead."""
-    robot = cls(chain=chain_of(made["estimator"], made["controller"]), **params)
+    robot = cls(chain=ChainStep(made["estimator"], made["controller"]), **params)
     made["estimator"].warm_subsets.append(robot.measured_subset)
     return robot
 

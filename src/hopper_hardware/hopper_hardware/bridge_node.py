@@ -339,16 +339,17 @@ class BridgeNode(LifecycleNode):
                     continue
                 if sample is not None:  # a newer one follows: answer it only if in time
                     if core.answerable(sample, now):
-                        self._answer(sample, time_msg(sample.stamp + wall_minus_mono), arrived)
+                        self._answer(sample, arrived)
                     else:
                         core.counters["samples_superseded"] += 1
                 sample, arrived = got, now
             if sample is not None:
-                self._answer(sample, time_msg(sample.stamp + wall_minus_mono), arrived)
+                self._answer(sample, arrived)
 
-    def _answer(self, sample, stamp, arrived: float):
-        """The control chain's answer to a sample, sent at once (no DDS hop); the period's
-        topics are published after it is on its way."""
+    def _answer(self, sample, arrived: float):
+        """The control chain's answer to a sample that arrived at ``arrived`` [s], sent at once
+        (no DDS hop); the period's topics are published after it is on its way."""
+        stamp = time_msg(sample.stamp + self._wall_minus_mono)
         cmd = self.chain(stamp, sample.stamp, sample.positions, NAN3, sample.force)
         if cmd is not None:
             force = cmd.force if cmd.enabled else 0.0
