@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from stall_injector import Injected
 
 ROOT = Path(__file__).resolve().parents[1]
-BRINGUP = ROOT / "install/hopper_bringup/lib/hopper_bringup/bringup"
+BRINGUP = Path("install/hopper_bringup/lib/hopper_bringup/bringup")  # in a workspace
 TRAJ = ROOT / "out/trajectories"
 
 
@@ -64,15 +64,8 @@ def bringup(
 
 def _bringup(args: list[str], hops: int, port_base: int, root: Path) -> dict:
     out = Path(tempfile.mkdtemp()) / "run.json"
-    cmd = [
-        str(root / BRINGUP.relative_to(ROOT)),
-        "--hops",
-        str(hops),
-        "--trajectory-dir",
-        str(TRAJ),
-        "--json",
-        str(out),
-    ]
+    cmd = [str(root / BRINGUP), "--hops", str(hops), "--trajectory-dir", str(TRAJ)]
+    cmd += ["--json", str(out)]
     if "hardware" in args:
         cmd += ["--board-port", str(port_base), "--bridge-port", str(port_base + 1)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(160 + os.getpid() % 40))
