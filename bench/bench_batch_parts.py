@@ -44,7 +44,9 @@ def _alone(tb, U, X0, FS, IST, RT, RC, h, ev_f, ev_i, rec, work, reps):
         s = r % len(U)
         X[:], fs[:], ist[:], rt[:], rc[:] = X0[s], FS[s], IST[s], RT[s], RC[s]
         ist[5] = 0
-        kernel._event_period(tb, 0, U[s], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1)
+        kernel._event_period_inline(
+            tb, 0, U[s], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1
+        )
         acc += X[0]
     return acc
 

@@ -428,7 +428,8 @@ def _contact_of(kind):
     return kind % 3
 
 
-@njit(**COMPILED)
+# Inlined into its callers: it takes the whole tables tuple (see _event_period_inline).
+@njit(**COMPILED, inline="always")
 def _consistent_domain(tb, n, X, tol):
     """HopperModel.consistent_domain on the model's rows: candidate contacts closed and not
     separating; the largest subset with compressive forces whose released contacts
@@ -811,8 +812,7 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
     return _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex)
 
 
-@njit(**COMPILED)
-def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
+def _event_period_source(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """The period of :func:`advance` that the fast period did not take: segment by segment
     to its end, through its events."""
     t_end = fs[0] + h
@@ -836,6 +836,15 @@ def _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work
         else:
             same = 0
     return OK
+
+
+# The event period twice from one source: a call in one robot's periods (advance, run_zoh), and
+# inlined into the loops over many robots (the batch's lanes, the studies' sampled loop). A call
+# passes every array of the tables tuple as arguments of its own (its pointer, shape and
+# strides: about 350 machine words), a cost on each of a hop's dozen event periods; inlined
+# everywhere, the kernel would take a minute longer to compile.
+_event_period = njit(**COMPILED)(_event_period_source)
+_event_period_inline = njit(**COMPILED, inline="always")(_event_period_source)
 
 
 @njit(**COMPILED)
@@ -1026,8 +1035,8 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
             if not _fast_period(hots, n, u, h, X, fs, ist, work[1]):
                 na = ist[2]
                 ist[5] = 0
-                s = _event_period(tbs, n, u, h, X, fs, ist, rt[lane], rc[lane], ev_f, ev_i, rec,
-                                  False, work, max_apex)  # fmt: skip
+                s = _event_period_inline(tbs, n, u, h, X, fs, ist, rt[lane], rc[lane], ev_f,
+                                         ev_i, rec, False, work, max_apex)  # fmt: skip
                 if ist[2] > na and na < apex_z.shape[1]:
                     for e in range(ist[5]):
                         if ev_i[e, 0] == APEX:
