@@ -90,6 +90,7 @@ def figures(s: dict, first_hop: int = 5) -> dict:
         unanswered = int(v.get("cmd_late", 0)) + int(v.get("cmd_missing", 0))
         sched_periods = max(periods, 1)
     sim_t = max((h["t_s"] for h in s["hops"]), default=0.0)
+    lockstep = s.get("mode") == "lockstep" and not board
     return {
         "apex_mean_m": statistics.fmean(true) if true else float("nan"),
         "apex_min_m": min(true) if true else float("nan"),
@@ -105,8 +106,9 @@ def figures(s: dict, first_hop: int = 5) -> dict:
         "actuation_delay_ms": s.get("actuation_periods", 0) * 1.0,
         "loop_compute_mean_us": float(v.get("compute_mean_us", "nan")),
         "cpu_share": s.get("cpu_share", {}),
-        # Simulated over wall time (the simulator's stamps; a board's are wall-clock).
-        "speed_x_realtime": sim_t / s["wall_s"] if not board else 1.0,
+        # Simulated over wall time in lockstep (the simulator's stamps); a run against the
+        # clock (real time, or a board: its stamps are the wall clock's) runs at 1.
+        "speed_x_realtime": sim_t / s["wall_s"] if lockstep else 1.0,
         "ok": s["ok"],
         **(
             {"stall_taken_fraction": statistics.fmean(c["taken_fraction"] for c in st["cpus"])}
