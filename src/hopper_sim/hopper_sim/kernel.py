@@ -886,6 +886,7 @@ LANES = 8
 L_X = HOT_WIDTH
 L_T, L_U, L_VEC, L_OK = L_X + NX, L_X + NX + 1, L_X + NX + 2, L_X + NX + 3
 LANE_ROWS = L_OK + 1
+DIP_ONLY = 2.0  # L_OK of a lane that only a guard's interpolant kept from the period
 
 
 @intrinsic
@@ -893,9 +894,11 @@ def _lane_periods(typingctx, buf, h):
     """The fast period (:func:`_fast_period`) of every lane of the lane buffer at once, in
     LANES-wide vector instructions and in the scalar period's order of operations, so that a
     lane ends bit for bit where the robot alone would. A lane with row L_VEC 1 and no guard
-    near takes the period (its X and time move on, L_OK gets 1); the others keep their state
-    and get L_OK 0. Written as LLVM vector code: numba leaves LLVM's superword vectorizer off,
-    and its loop vectorizer does not take a loop body this large."""
+    near takes the period (its X and time move on, L_OK gets 1); the others keep their state.
+    Of those, a lane whose only doubt is a guard's cubic interpolant, which may dip (the scalar
+    period's exact test of it decides), gets L_OK DIP_ONLY, the others 0. Written as LLVM
+    vector code: numba leaves LLVM's superword vectorizer off, and its loop vectorizer does not
+    take a loop body this large."""
     if not (_c_array(buf, 1) and isinstance(h, types.Float)):
         return None
 
@@ -929,6 +932,7 @@ def _lane_periods(typingctx, buf, h):
         u = load(L_U)
         xe = [dot(H_E + 8 * i, x, u) for i in range(6)]
         ok = builder.fcmp_ordered("!=", load(L_VEC), zero)
+        sure = ok  # no guard crossed at the period's ends (the interpolants aside)
         for g in range(4):  # a missing guard is the constant 1: it always passes
             gs, ge = dot(H_R + 8 * g, x, u), dot(H_R + 8 * g, xe, u)
             ds, de = dot(H_RD + 8 * g, x, u), dot(H_RD + 8 * g, xe, u)
@@ -940,6 +944,7 @@ def _lane_periods(typingctx, buf, h):
             clear = builder.and_(less(tol, gs), less(zero, ge))
             dip = builder.and_(less(ds, zero), less(zero, de))  # the interpolant may dip
             ok = builder.and_(ok, builder.or_(falling, builder.and_(clear, builder.not_(dip))))
+            sure = builder.and_(sure, builder.or_(falling, clear))
         after = [*xe, u, zero, one]  # X as _fast_period leaves it
         for i in range(NX):
             builder.store(builder.select(ok, after[i], x[i]), row(L_X + i), align=8)
@@ -947,7 +952,8 @@ def _lane_periods(typingctx, buf, h):
         h = context.cast(builder, args[1], sig.args[1], types.float64)
         hv = _vector_of(builder, h, vt)  # the period in every lane
         builder.store(builder.select(ok, builder.fadd(t, hv), t), row(L_T), align=8)
-        builder.store(builder.select(ok, one, zero), row(L_OK), align=8)
+        doubt = builder.select(sure, const(DIP_ONLY), zero)
+        builder.store(builder.select(ok, one, doubt), row(L_OK), align=8)
         return context.get_dummy_value()
 
     return types.void(buf, h), codegen
@@ -981,8 +987,9 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
                lane_d, k_next, rt, rc, ev_f, ev_i, rec, work):  # fmt: skip
     """Robots lo..hi-1 of a batch through their held forces ``forces[n]`` (``forces[0]`` for
     all of them if it has one row), LANES at a time.
-    Each period: the vector fast period of every lane, then the scalar path (the fast period's
-    exact test, else the event path) for the lanes it did not take. A lane whose robot is done
+    Each period: the vector fast period of every lane, then the scalar path for the lanes it
+    did not take (the scalar fast period where only an interpolant was in doubt, else the
+    event path). A lane whose robot is done
     (its forces, or ``max_apex`` apexes) takes the next one. ``robot[l]``: robot of lane l (-1:
     none); ``lane_d[l]``: the domain of its hot row; ``k_next[l]``: its next period; ``rt``,
     ``rc``: each lane's chatter memory."""
@@ -1027,12 +1034,14 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
             if n < 0:
                 continue
             k_next[lane] += 1
-            if B[L_OK * LANES + lane] != 0.0:
+            taken = B[L_OK * LANES + lane]
+            if taken == 1.0:
                 continue
             X, fs, ist = Xs[n], fss[n], ists[n]
             _unload_lane(B, lane, X, fs)
             u = B[L_U * LANES + lane]
-            if not _fast_period(hots, n, u, h, X, fs, ist, work[1]):
+            # the scalar fast period only where the vector one left a doubt: elsewhere it fails
+            if not (taken == DIP_ONLY and _fast_period(hots, n, u, h, X, fs, ist, work[1])):
                 na = ist[2]
                 ist[5] = 0
                 s = _event_period_inline(tbs, n, u, h, X, fs, ist, rt[lane], rc[lane], ev_f,
