@@ -35,14 +35,24 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_simulator import PERIOD, batch_models, hop_forces
 
 
-@njit(fastmath=kernel.FMA)
-def _alone(tb, U, X0, FS, IST, RT, RC, h, ev_f, ev_i, rec, work, reps):
-    """The recorded event periods, each from its state, in turn, ``reps`` in all."""
-    X, fs, ist, rt, rc = X0[0].copy(), FS[0].copy(), IST[0].copy(), RT[0].copy(), RC[0].copy()
+# The kernel's flags (no reference counts; see kernel.COMPILED), so that the inlined event period
+# is the code the batch's lanes run.
+@njit(fastmath=kernel.FMA, _nrt=False)
+def _alone(tb, U, X0, FS, IST, RT, RC, h, ev_f, ev_i, rec, work, state, reps):
+    """The recorded event periods, each from its state, in turn, ``reps`` in all (``state``:
+    the buffers they run in)."""
+    X, fs, ist, rt, rc = state
     acc = 0.0
     for r in range(reps):
         s = r % len(U)
-        X[:], fs[:], ist[:], rt[:], rc[:] = X0[s], FS[s], IST[s], RT[s], RC[s]
+        for i in range(kernel.NX):
+            X[i] = X0[s, i]
+        for i in range(3):
+            fs[i] = FS[s, i]
+        for i in range(7):
+            ist[i] = IST[s, i]
+        for i in range(4):
+            rt[i], rc[i] = RT[s, i], RC[s, i]
         ist[5] = 0
         kernel._event_period_inline(
             tb, 0, U[s], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1
@@ -66,7 +76,8 @@ def event_periods_alone(model, forces, repeats):
             break
     args = [np.array([s[i] for s in snaps]) for i in range(6)]
     bufs = (np.zeros((8, 14)), np.zeros((8, 4), np.int64), _NO_REC,
-            np.zeros((kernel.WORK_ROWS, kernel.NTAY)))  # fmt: skip
+            np.zeros((kernel.WORK_ROWS, kernel.NTAY)),
+            tuple(a[0].copy() for a in args[1:]))  # fmt: skip
     reps = 20000 * len(snaps)
     _alone(tb, *args, PERIOD, *bufs, 10)
     times = []

@@ -134,7 +134,7 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
                     break
                 continue  # nothing near a guard (most periods): no event
             ist[5] = 0
-            s = kernel._event_period_inline(
+            s = kernel._event_period(
                 tbs, n, applied, period, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1
             )  # the fast period above did not take it
             for e in range(ist[5]):
