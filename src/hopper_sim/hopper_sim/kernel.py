@@ -838,11 +838,12 @@ def _event_period_source(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, recor
     return OK
 
 
-# The event period twice from one source: a call in one robot's periods (advance, run_zoh), and
-# inlined into the loops over many robots (the batch's lanes, the studies' sampled loop). A call
-# passes every array of the tables tuple as arguments of its own (its pointer, shape and
-# strides: about 350 machine words), a cost on each of a hop's dozen event periods; inlined
-# everywhere, the kernel would take a minute longer to compile.
+# The event period twice from one source: inlined into the batch's lanes, a call elsewhere. A
+# call passes every array of the tables tuple as arguments of its own (its pointer, shape and
+# strides: about 350 machine words), a cost on each of a hop's dozen event periods. Inline it
+# only into code compiled as the kernel is, without reference counts (COMPILED): elsewhere its
+# array accesses take them on, which costs more than the call. Inlined into one robot's periods
+# too (advance, run_zoh), the kernel would take half a minute longer to compile.
 _event_period = njit(**COMPILED)(_event_period_source)
 _event_period_inline = njit(**COMPILED, inline="always")(_event_period_source)
 
