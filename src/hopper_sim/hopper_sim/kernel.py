@@ -990,10 +990,9 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
     all of them if it has one row), LANES at a time.
     Each period: the vector fast period of every lane, then the scalar path for the lanes it
     did not take (the scalar fast period where only an interpolant was in doubt, else the
-    event path). A lane whose robot is done
-    (its forces, or ``max_apex`` apexes) takes the next one. ``robot[l]``: robot of lane l (-1:
-    none); ``lane_d[l]``: the domain of its hot row; ``k_next[l]``: its next period; ``rt``,
-    ``rc``: each lane's chatter memory."""
+    event path). A lane whose robot is done (its forces, or ``max_apex`` apexes) takes the
+    next one. ``robot[l]``: robot of lane l (-1: none); ``lane_d[l]``: the domain of its hot
+    row; ``k_next[l]``: its next period; ``rt``, ``rc``: each lane's chatter memory."""
     nf = forces.shape[1]
     shared = forces.shape[0] == 1  # one row of forces for every robot
     nxt = lo
