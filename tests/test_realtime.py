@@ -104,18 +104,20 @@ def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_d
     catches up after each stall instead of answering late for periods after it, so it keeps
     answering (under 5 % of the periods unanswered; 0.02-2.7 % seen), the apexes after hop 5
     stay at 0.3 m (median error under 5 mm) and no hop collapses. A stall longer than the
-    actuation delay can still cost a hop some centimetres: the bound is on the median."""
+    actuation delay can still cost a hop some centimetres, and the open-loop robot takes about
+    eight hops to come back within 5 mm (|lambda| about 0.77 a hop): the bound is on the median
+    of 25 apexes, which one such stall does not move."""
     with Injected(seed=1) as injected:
         if injected.refused:  # no right to SCHED_FIFO: it could not take a CPU from the loop
             pytest.skip(injected.refused)
-        s = bringup(ros_env, traj_dir, tmp_path, "--hops", "20", *hardware_backend())
+        s = bringup(ros_env, traj_dir, tmp_path, "--hops", "30", *hardware_backend())
     stalls = injected.figures
     assert all(c["stalls"] > 300 for c in stalls["cpus"]), stalls  # it did stall the CPUs
     # The stalls make the board itself late on about 3 % of its periods: more is the machine.
     skip_unless_the_machine_kept_time(s["board"], limit=0.08)
     assert_ok(s)
     true = [h for _, h in true_apexes(s, after=5) if h is not None]
-    assert len(true) >= 14, s["hops"]
+    assert len(true) >= 24, s["hops"]
     assert np.median(np.abs(np.array(true) - 0.3)) < 0.005 and min(true) > 0.2, true
     board = s["board"]
     unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]
