@@ -551,18 +551,28 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
     """Same estimator, controller and monitor; the backend swapped. Both lockstep (reproducible
     on a loaded machine); the board measures positions only, so does the simulator here.
 
-    One retry of the hardware run: on this 2-core machine a lockstep hardware run now and then
-    takes one disturbance early on and recovers over about ten hops (seen in about one run of
-    three, with and without the touchdown prediction; its cause is not found yet). A second
-    disturbed run fails the test."""
+    One retry of the hardware run when its lockstep broke: the board steps with the command
+    held after 0.2 s without an answer (its summary counts these periods), which a stall of
+    the robot's process on this shared 2-core machine can cause; or when the apex estimate is
+    off by 2 cm. A second such run fails the test.
+
+    Neither robot is kicked, so their apexes scatter by sensor noise alone (a few tenths of a
+    millimetre): the monitor must report over the hardware path, and call its fit valid only
+    when the fit's standard error is small (a fit of noise gives any slope, 1 included)."""
     env = dict(ros_env)
     sim = run_bringup(env, tmp_path, "sim", "--sensor-set", "positions")
     for attempt in range(2):
+        board = tmp_path / f"board{attempt}.json"
         hw = run_bringup(
-            env, tmp_path, f"hw{attempt}", *hardware_backend(), "--emulator-args=--lockstep"
+            env,
+            tmp_path,
+            f"hw{attempt}",
+            *hardware_backend(),
+            f"--emulator-args=--lockstep --summary {board}",
         )
+        held = json.loads(board.read_text())["late_periods"]
         est = apexes(hw, "apex_clearance_est_m")
-        if all(abs(est[h] - 0.3) < 0.02 for h in range(2, 11) if h in est):
+        if held == 0 and all(abs(est[h] - 0.3) < 0.02 for h in range(2, 11) if h in est):
             break
     assert hw["backend"] == "hardware" and set(hw["exit_codes"]) == {"robot", "board"}
     est_sim, est_hw = apexes(sim, "apex_clearance_est_m"), apexes(hw, "apex_clearance_est_m")
@@ -572,14 +582,17 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
     a_sim = np.array([est_sim[h] for h in hops])
     a_hw = np.array([est_hw[h] for h in hops])
     # The hardware path hops as the simulator does: 0.3 m within 2 cm, the two within 1 cm.
-    assert np.all(np.abs(a_hw - 0.3) < 0.02), a_hw
-    assert abs(a_hw.mean() - a_sim.mean()) < 0.005, (a_hw, a_sim)
-    assert np.max(np.abs(a_hw - a_sim)) < 0.01, (a_hw, a_sim)
+    assert np.all(np.abs(a_hw - 0.3) < 0.02), (a_hw, held)
+    assert abs(a_hw.mean() - a_sim.mean()) < 0.005, (a_hw, a_sim, held)
+    assert np.max(np.abs(a_hw - a_sim)) < 0.01, (a_hw, a_sim, held)
     # The estimate over the wire agrees with the emulator's true apex.
     err = [abs(est_hw[h] - true_hw[h]) for h in hops if h in true_hw]
     assert len(err) >= 8 and max(err) < 0.003, err
     monitor = hw["poincare"]  # the unchanged monitor reports over the hardware path
     assert monitor and monitor["hop_index"] >= 9 and monitor["samples_used"] >= 8, monitor
+    assert monitor["standard_error"] > 0.0, monitor  # noisy apexes: residuals, not zeros
+    if monitor["standard_error"] >= 0.1:  # the node's max_standard_error
+        assert not monitor["estimate_valid"], monitor
     if monitor["estimate_valid"]:
         assert monitor["max_modulus"] < 1.0, monitor
 

@@ -67,6 +67,7 @@ def samples() -> dict:
     rep.max_modulus = math.hypot(0.5, 0.0)
     rep.estimate_valid = True
     rep.condition_number = 12.5
+    rep.standard_error = 0.02
     rep.samples_used = 15
     rep.apex_height = 0.79
     rep.apex_clearance = 0.301

@@ -380,7 +380,8 @@ def print_summary(s: dict):
         p = s["poincare"]
         print(
             f"poincare: hop {p['hop_index']}, max |lambda| {p['max_modulus']:.3f} "
-            f"(valid {p['estimate_valid']}, {p['samples_used']} pairs), apex error "
+            f"(valid {p['estimate_valid']}, standard error {p['standard_error']:.3f}, "
+            f"{p['samples_used']} pairs), apex error "
             f"{1e3 * p['apex_error']:.1f} mm"
         )
     print(

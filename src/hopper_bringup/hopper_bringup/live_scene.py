@@ -174,6 +174,7 @@ POINCARE_SCHEMA = {
         "hop_index": {"type": "integer"},
         "max_modulus": {"type": "number"},
         "estimate_valid": {"type": "boolean"},
+        "standard_error": {"type": "number"},
         "eigenvalues_real": {"type": "array", "items": {"type": "number"}},
         "eigenvalues_imag": {"type": "array", "items": {"type": "number"}},
         "apex_clearance": {"type": "number"},

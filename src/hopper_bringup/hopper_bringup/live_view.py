@@ -95,6 +95,7 @@ class LiveViewNode(Node):
                 "hop_index": int(m.hop_index),
                 "max_modulus": float(m.max_modulus),
                 "estimate_valid": bool(m.estimate_valid),
+                "standard_error": float(m.standard_error),
                 "eigenvalues_real": list(m.eigenvalues_real),
                 "eigenvalues_imag": list(m.eigenvalues_imag),
                 "apex_clearance": float(m.apex_clearance),

@@ -60,6 +60,7 @@ class Watcher:
             "eigenvalues_imag": list(m.eigenvalues_imag),
             "estimate_valid": m.estimate_valid,
             "condition_number": m.condition_number,
+            "standard_error": m.standard_error,
             "samples_used": m.samples_used,
             "fixed_point": list(m.fixed_point),
             "apex_clearance": m.apex_clearance,

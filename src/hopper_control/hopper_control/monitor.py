@@ -10,6 +10,13 @@ spread in every section coordinate exceeds ``min_spread`` and the regressor's co
 stays below ``max_condition``; the transient after the start (an initial apex off the target)
 and small deliberate perturbations (the simulator's Perturb service) provide that spread. A
 small ridge term keeps the solve finite meanwhile.
+
+Noise: a spread that is only sensor noise passes those two tests and still says nothing about
+the map (a fit of noise on noise gives any slope; on a robot that hops on its cycle the apex
+estimates scatter by a few tenths of a millimetre). So the fit also reports its standard error,
+the largest of the Jacobian's entries in spread-scaled coordinates (``D^-1 J D``, D the
+spread: dimensionless, and its eigenvalues are those of J), from the residuals of the fit; the
+estimate is valid only while that stays below ``max_standard_error``.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ class MonitorReport:
     max_modulus: float
     valid: bool
     condition_number: float
+    standard_error: float
     samples_used: int
     apex_height: float
     apex_clearance: float
@@ -55,6 +63,7 @@ class PoincareMonitor:
         window: int = 12,
         min_spread: float = 2e-4,
         max_condition: float = 1e6,
+        max_standard_error: float = 0.1,
         section: tuple[str, ...] = ("z_b",),
     ):
         bad = [n for n in section if n not in SECTION_COORDINATES]
@@ -68,6 +77,7 @@ class PoincareMonitor:
         self.window = window
         self.min_spread = min_spread
         self.max_condition = max_condition
+        self.max_standard_error = max_standard_error
         self.samples: deque = deque(maxlen=window + 1)
         self.kicked: deque = deque(maxlen=window + 1)  # the state was kicked at that apex
         self.times: deque = deque(maxlen=window + 1)
@@ -111,7 +121,7 @@ class PoincareMonitor:
         # sample can already see it): neither pair that touches it samples the map.
         k = np.array(self.kicked, bool)
         start = ~(k[:-1] | k[1:])
-        cond, valid, used = float("inf"), False, int(start.sum())
+        cond, se, valid, used = float("inf"), float("inf"), False, int(start.sum())
         if used >= n + 2:
             X = np.hstack([S[:-1][start], np.ones((used, 1))])
             Y = S[1:][start]
@@ -123,13 +133,26 @@ class PoincareMonitor:
             ridge = 1e-9
             A = np.linalg.solve(X.T @ X + ridge * np.eye(n + 1), X.T @ Y)  # (n+1, n)
             J = A[:n].T
+            # Standard errors (used >= n + 2 leaves a residual degree of freedom). The centred
+            # columns are orthogonal to the intercept, so the slopes' block of the inverse
+            # normal matrix is that of the centred, spread-scaled regressor alone.
+            var = np.sum((Y - X @ A) ** 2, axis=0) / (used - n - 1)  # (n,) per output
+            try:
+                Pc = np.diag(np.linalg.inv(Xs[:, :n].T @ Xs[:, :n]))
+                se = float(np.max(np.sqrt(np.outer(var, Pc)) / scale[:, None]))
+            except np.linalg.LinAlgError:
+                pass
             c = A[n]
             eig = np.linalg.eigvals(J)
             try:
                 fp = np.linalg.solve(np.eye(n) - J, c)
             except np.linalg.LinAlgError:
                 pass
-            valid = bool(np.all(spread > self.min_spread) and cond < self.max_condition)
+            valid = bool(
+                np.all(spread > self.min_spread)
+                and cond < self.max_condition
+                and se < self.max_standard_error
+            )
         de = 0.0 if self._last_energy is None else energy - self._last_energy
         peak, work = self.work.close()
         self._last_energy = energy
@@ -142,6 +165,7 @@ class PoincareMonitor:
             max_modulus=float(np.max(np.abs(eig))) if np.all(np.isfinite(eig)) else float("nan"),
             valid=valid,
             condition_number=cond,
+            standard_error=se,
             samples_used=max(0, used),
             apex_height=float(apex_height),
             apex_clearance=float(clearance),

@@ -7,7 +7,9 @@ Subscribes: hop_events (hopper_msgs/HopEvent, reliable; apexes), hop_state (best
 Publishes:  poincare (hopper_msgs/PoincareReport, reliable + transient local), /diagnostics
   (WARN when max |lambda| exceeds warn_modulus, ERROR at 1 or above).
 Parameters: target_clearance [m] (settable), section (comma-separated of z_b, y, delta, yd,
-  deltad), window (apex pairs), min_spread [m], warn_modulus, control_period [s].
+  deltad), window (apex pairs), min_spread [m], max_standard_error (of the fit's Jacobian in
+  spread-scaled coordinates: a fit of sensor noise alone is not an estimate), warn_modulus,
+  control_period [s].
 """
 
 from __future__ import annotations
@@ -47,10 +49,13 @@ class MonitorNode(Node):
         section = declare(self, "section", "z_b", "apex section coordinates")
         window = declare(self, "window", 12, "apex pairs in the fit", (3, 200))
         spread = declare(self, "min_spread", 2e-4, "spread for a valid fit [m]", (0.0, 1.0))
+        se = declare(self, "max_standard_error", 0.1, "standard error for a valid fit", (0.0, 10.0))
         self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
         self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
         names = tuple(s.strip() for s in section.split(",") if s.strip())
-        self.mon = PoincareMonitor(target, window=window, min_spread=spread, section=names)
+        self.mon = PoincareMonitor(
+            target, window=window, min_spread=spread, max_standard_error=se, section=names
+        )
         latched = qos_latched()
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -92,6 +97,7 @@ class MonitorNode(Node):
         rep.max_modulus = r.max_modulus
         rep.estimate_valid = r.valid
         rep.condition_number = r.condition_number if math.isfinite(r.condition_number) else -1.0
+        rep.standard_error = r.standard_error if math.isfinite(r.standard_error) else -1.0
         rep.samples_used = r.samples_used
         rep.apex_height = r.apex_height
         rep.apex_clearance = r.apex_clearance
@@ -113,7 +119,13 @@ class MonitorNode(Node):
             level, msg = DiagnosticStatus.WARN, f"near 1: |lambda| {r.max_modulus:.3f}"
         else:
             level, msg = DiagnosticStatus.OK, f"stable: |lambda| {r.max_modulus:.3f}"
-        values = {} if r is None else {"hop": r.hop_index, "apex_error_m": f"{r.apex_error:.4f}"}
+        values = {}
+        if r is not None:
+            values = {
+                "hop": r.hop_index,
+                "apex_error_m": f"{r.apex_error:.4f}",
+                "standard_error": f"{r.standard_error:.3f}",
+            }
         publish_status(self, self.pub_diag, "Poincare monitor", level, msg, values)
 
 

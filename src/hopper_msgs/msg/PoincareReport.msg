@@ -9,8 +9,9 @@ float64[] jacobian           # estimated Jacobian of the return map, row-major n
 float64[] eigenvalues_real   # real parts of the Jacobian's eigenvalues
 float64[] eigenvalues_imag   # imaginary parts
 float64 max_modulus          # max |lambda|; < 1 means locally asymptotically stable
-bool estimate_valid          # false while too few or ill-conditioned samples
+bool estimate_valid          # false while too few, ill-conditioned or noise-dominated samples
 float64 condition_number     # of the least-squares regressor
+float64 standard_error       # largest standard error of the spread-scaled Jacobian's entries
 uint32 samples_used          # apex-to-apex pairs in the estimate
 float64 apex_height          # [m] body height z_b at this apex
 float64 apex_clearance       # [m] foot height at this apex
