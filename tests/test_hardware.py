@@ -410,6 +410,55 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
     assert faults["cmd_applied"] > 500  # commands flowed before and after the cut
 
 
+def test_lockstep_board_counts_the_periods_it_stepped_unanswered(ros_env, ros, tmp_path):
+    """The lockstep board waits for the command that answers each sample; after 0.2 s it steps
+    with the command held and counts the period (the run is then no longer the reproducible
+    one). Unanswered (no controller): every period of the session is counted. Answered (a
+    command stream through the bridge): next to none are."""
+    key = key_file()
+    held = []
+    for answered in (False, True):
+        board_port, bridge_port = free_port_pair()
+        summary = tmp_path / f"lockstep_{answered}.json"
+        proc = subprocess.Popen(
+            [
+                str(BRIDGE),
+                "--ros-args",
+                *("-p", f"peer_port:={board_port}", "-p", f"local_port:={bridge_port}"),
+                *("-p", "autostart:=true", "-p", f"key_file:={key}"),
+            ],
+            env=ros_env,
+        )
+        emu = None
+        try:
+            pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
+            assert spin_until(ros, lambda p=pub: p.get_subscription_count() > 0, 20.0)
+            emu = subprocess.Popen(
+                [
+                    str(EMULATOR),
+                    *("--port", str(board_port), "--bridge-port", str(bridge_port)),
+                    *("--lockstep", "--duration", "0.1" if answered else "0.01"),
+                    *("--summary", str(summary), "--key-file", str(key)),
+                ],
+                env=ros_env,
+            )
+            while emu.poll() is None:
+                if answered:
+                    pub.publish(command(0.0))
+                rclpy.spin_once(ros, timeout_sec=0.001)
+            ros.destroy_publisher(pub)
+        finally:
+            for p in (proc, emu):
+                if p is not None and p.poll() is None:
+                    p.send_signal(signal.SIGINT)
+                    p.wait(10)
+        board = json.loads(summary.read_text())
+        held.append((board["lockstep_held"], board["periods"]))
+    (silent, n_silent), (streamed, n_streamed) = held
+    assert n_silent == 10 and 5 <= silent <= 10, held  # the periods before the session: not
+    assert n_streamed == 100 and streamed <= 20, held
+
+
 def test_lifecycle_gates_actuation(ros_env, ros):
     board, proc = start_bridge(ros_env)
     try:
@@ -570,7 +619,7 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
             *hardware_backend(),
             f"--emulator-args=--lockstep --summary {board}",
         )
-        held = json.loads(board.read_text())["late_periods"]
+        held = json.loads(board.read_text())["lockstep_held"]
         est = apexes(hw, "apex_clearance_est_m")
         if held == 0 and all(abs(est[h] - 0.3) < 0.02 for h in range(2, 11) if h in est):
             break

@@ -98,30 +98,44 @@ def test_real_time_hardware_backend_holds_every_apex_within_a_centimetre(
 
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_dir, tmp_path):
-    """1 kHz open loop against the board emulator while each CPU is taken away for 0.2-4 ms
+    """1 kHz against the board emulator, PD on y, while each CPU is taken away for 0.2-4 ms
     about every 12 ms (a sixth of its time), above every thread of the graph
     (``bench/stall_injector.py``, as an overloaded host deschedules a virtual CPU): the loop
     catches up after each stall instead of answering late for periods after it, so it keeps
     answering (under 5 % of the periods unanswered; 0.02-2.7 % seen), the apexes after hop 5
-    stay at 0.3 m (median error under 5 mm) and no hop collapses. A stall longer than the
-    actuation delay can still cost a hop some centimetres, and the open-loop robot takes about
-    eight hops to come back within 5 mm (|lambda| about 0.77 a hop): the bound is on the median
-    of 25 apexes, which one such stall does not move."""
+    stay at 0.3 m (median error under 5 mm) and no hop collapses.
+
+    PD, not open loop: a stall longer than the actuation delay (3 periods) still loses that
+    period's command, and the open-loop robot gives back each such loss at only |lambda| about
+    0.77 a hop, so its apex under these stalls depends on how many of them are long (a mean
+    6 mm low in docs/benchmarks.md, with runs 2.8 cm low): a bound on it would measure the
+    draw of the stalls, not the loop. PD on y holds the height through them (0.5 mm low)."""
     with Injected(seed=1) as injected:
         if injected.refused:  # no right to SCHED_FIFO: it could not take a CPU from the loop
             pytest.skip(injected.refused)
-        s = bringup(ros_env, traj_dir, tmp_path, "--hops", "30", *hardware_backend())
+        s = bringup(
+            ros_env,
+            traj_dir,
+            tmp_path,
+            "--hops",
+            "30",
+            *hardware_backend(),
+            *("--pd", "--kp", "3000", "--kd", "60"),
+        )
     stalls = injected.figures
     assert all(c["stalls"] > 300 for c in stalls["cpus"]), stalls  # it did stall the CPUs
-    # The stalls make the board itself late on about 3 % of its periods: more is the machine.
-    skip_unless_the_machine_kept_time(s["board"], limit=0.08)
+    # The stalls make the board itself late on about 3 % of its periods; twice that is the
+    # machine (seen: 7-16 % on a slow moment, with a sixth of the periods unanswered whatever
+    # the loop did: the graph and the stalls then ask for more than the two CPUs give).
+    skip_unless_the_machine_kept_time(s["board"], limit=0.06)
     assert_ok(s)
-    true = [h for _, h in true_apexes(s, after=5) if h is not None]
-    assert len(true) >= 24, s["hops"]
-    assert np.median(np.abs(np.array(true) - 0.3)) < 0.005 and min(true) > 0.2, true
     board = s["board"]
     unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]
     assert unanswered < 0.05, board
+    true = [h for _, h in true_apexes(s, after=5) if h is not None]
+    assert len(true) >= 24, s["hops"]
+    error = np.median(np.abs(np.array(true) - 0.3))
+    assert error < 0.005 and min(true) > 0.2, (true, unanswered, board["late_periods"])
     link = s["diagnostics"]["hopper_bridge: link"]["values"]
     assert int(link["samples_superseded"]) > 0, link  # it did fall behind, and caught up
 

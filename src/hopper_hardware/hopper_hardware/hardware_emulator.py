@@ -338,7 +338,8 @@ def run(
 
     ``lockstep`` (tests): the board's clock advances one period only when a command answering
     the last sample arrives (its sensor echo), so a run is reproducible whatever the load;
-    after 0.2 s without one the period is stepped anyway with the command held.
+    after 0.2 s without one the period is stepped anyway with the command held (counted as
+    ``lockstep_held`` once a session is up: the run is no longer the reproducible one).
     """
     board.truth_log = truth_log
     stop = {"now": False}
@@ -351,7 +352,7 @@ def run(
     rng = np.random.default_rng(faults.seed + 2)
     t0 = time.monotonic()
     k = 0
-    late = 0
+    held = 0
 
     def send(frame):
         if frame is not None:  # None: no session yet, the sample is not sent
@@ -366,7 +367,8 @@ def run(
 
     while not stop["now"] and lockstep:
         t_board = t0 + k * board.period
-        send(board.sensor_frame(round(t_board * 1e6)))
+        frame = board.sensor_frame(round(t_board * 1e6))
+        send(frame)
         waited = time.monotonic()
         answered = False
         while not answered and not stop["now"] and time.monotonic() - waited < 0.2:
@@ -375,8 +377,8 @@ def run(
                 for data in link.receive(time.monotonic() - t0):
                     if take(data, time.monotonic()) and board.last_echo == board.seq:
                         answered = True
-        if not answered:
-            late += 1
+        if not answered and frame is not None:
+            held += 1
         board.step()
         k += 1
         if duration is not None and k * board.period >= duration:
@@ -387,8 +389,6 @@ def run(
         if due > now:
             time.sleep(due - now)  # no busy wait: the board's CPU is the bridge's neighbour here
         now = time.monotonic()
-        if now - due > board.period:
-            late += 1
         t_run = now - t0
         # Commands that came during the sleep first: one may be scheduled for this period.
         for data in link.receive(t_run):
@@ -406,7 +406,7 @@ def run(
         k += 1
         if duration is not None and t_run >= duration:
             break
-    out = {"periods": k, "late_periods": late, **board.counters, **link.counters}
+    out = {"periods": k, "lockstep_held": held, **board.counters, **link.counters}
     if board.latencies:
         lat = np.sort(board.latencies)
         for q in (50, 90, 99):
