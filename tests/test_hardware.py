@@ -129,16 +129,28 @@ def key_file() -> Path:
     return path
 
 
+def bridge_process(env, board_port: int, bridge_port: int, key, *params) -> subprocess.Popen:
+    """A bridge process talking to a board on ``board_port``; ``params``: more "name:=value"."""
+    args = [f"peer_port:={board_port}", f"local_port:={bridge_port}", f"key_file:={key}"]
+    args += list(params)
+    return subprocess.Popen(
+        [str(BRIDGE), "--ros-args", *[a for p in args for a in ("-p", p)]], env=env
+    )
+
+
+def interrupt(*procs):
+    """SIGINT to each process still running (None: never started), and wait for it."""
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            p.wait(10)
+
+
 def start_bridge(env, *params):
     """A scripted board on a free port pair and a bridge process talking to it."""
     board_port, bridge_port = free_port_pair()
     board = ScriptedBoard(board_port, bridge_port)
-    args = [f"peer_port:={board_port}", f"local_port:={bridge_port}", f"key_file:={key_file()}"]
-    args += list(params)
-    proc = subprocess.Popen(
-        [str(BRIDGE), "--ros-args", *[a for p in args for a in ("-p", p)]], env=env
-    )
-    return board, proc
+    return board, bridge_process(env, board_port, bridge_port, key_file(), *params)
 
 
 @pytest.fixture
@@ -366,15 +378,7 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
     board_port, bridge_port = free_port_pair()
     summary = tmp_path / "emulator.json"
     key = key_file()
-    proc = subprocess.Popen(
-        [
-            str(BRIDGE),
-            "--ros-args",
-            *("-p", f"peer_port:={board_port}", "-p", f"local_port:={bridge_port}"),
-            *("-p", "autostart:=true", "-p", f"key_file:={key}"),
-        ],
-        env=ros_env,
-    )
+    proc = bridge_process(ros_env, board_port, bridge_port, key, "autostart:=true")
     emu = None
     try:
         diags = []
@@ -396,10 +400,7 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
             rclpy.spin_once(ros, timeout_sec=0.002)
         c = bridge_counters(ros, diags)
     finally:
-        for p in (proc, emu):
-            if p is not None and p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                p.wait(10)
+        interrupt(proc, emu)
     faults = json.loads(summary.read_text())
     assert faults["cut"] > 200  # 0.3 s of frames both ways
     # Lost at the cut and recovered after it (and lost again once the emulator has stopped; a
@@ -420,15 +421,7 @@ def test_lockstep_board_counts_the_periods_it_stepped_unanswered(ros_env, ros, t
     for answered in (False, True):
         board_port, bridge_port = free_port_pair()
         summary = tmp_path / f"lockstep_{answered}.json"
-        proc = subprocess.Popen(
-            [
-                str(BRIDGE),
-                "--ros-args",
-                *("-p", f"peer_port:={board_port}", "-p", f"local_port:={bridge_port}"),
-                *("-p", "autostart:=true", "-p", f"key_file:={key}"),
-            ],
-            env=ros_env,
-        )
+        proc = bridge_process(ros_env, board_port, bridge_port, key, "autostart:=true")
         emu = None
         try:
             pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
@@ -448,10 +441,7 @@ def test_lockstep_board_counts_the_periods_it_stepped_unanswered(ros_env, ros, t
                 rclpy.spin_once(ros, timeout_sec=0.001)
             ros.destroy_publisher(pub)
         finally:
-            for p in (proc, emu):
-                if p is not None and p.poll() is None:
-                    p.send_signal(signal.SIGINT)
-                    p.wait(10)
+            interrupt(proc, emu)
         board = json.loads(summary.read_text())
         held.append((board["lockstep_held"], board["periods"]))
     (silent, n_silent), (streamed, n_streamed) = held
