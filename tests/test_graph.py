@@ -60,10 +60,11 @@ def test_double_spring_holds_0_3_m_and_is_stable(ros_env, traj_dir, tmp_path):
     # The 1 kHz loop holds the optimum: the steady apex (mean of hops 10-20) within 1 mm.
     steady = [h for hop, h in apexes if 10 <= hop <= 20]
     assert len(steady) >= 10 and abs(sum(steady) / len(steady) - 0.3) <= 1e-3, apexes
+    # Without kicks the hops barely differ: the monitor's fit is valid only with spread, and
+    # its |lambda| is a stability estimate only when valid (the kicked test below checks it).
     p = s["poincare"]
-    assert p["max_modulus"] < 1.0, p
-    # Without kicks the hops barely differ: the monitor's fit is valid only with spread.
     assert p["estimate_valid"] or max(steady) - min(steady) < 5e-4, (p, steady)
+    assert not p["estimate_valid"] or p["max_modulus"] < 1.0, p
     # The estimator against ground truth: >= 99 % of samples in the true domain, touchdown
     # detected within two control periods.
     e = s["estimator"]
@@ -76,7 +77,8 @@ def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
     open_loop = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14")
     # A hop without a true apex (the robot never left the ground) counts as a failed hop.
     errors = [abs(h - 0.3) if h is not None else 1.0 for _hop, h in true_apexes(open_loop, 5)]
-    fails = max(errors) > 0.05 or open_loop["poincare"]["max_modulus"] >= 1.0
+    p = open_loop["poincare"]
+    fails = max(errors) > 0.05 or (p["estimate_valid"] and p["max_modulus"] >= 1.0)
     assert fails, errors
     pd = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "20", "--pd")
     assert_ok(pd)
