@@ -135,16 +135,14 @@ def median_of(runs: list[dict]) -> dict:
     return out
 
 
+PD_ON_Y = ("--pd", "--kp", "3000", "--kd", "60")  # the PD configurations' gains [N/m], [N s/m]
 CONFIGS = {
     "lockstep_sim": ["--mode", "lockstep", "--sensor-set", "positions", "--no-evaluate"],
     "lockstep_hardware": ["--backend", "hardware", "--emulator-args=--lockstep"],
-    "lockstep_hardware_pd": [
-        *("--backend", "hardware", "--emulator-args=--lockstep"),
-        *("--pd", "--kp", "3000", "--kd", "60"),
-    ],
+    "lockstep_hardware_pd": ["--backend", "hardware", "--emulator-args=--lockstep", *PD_ON_Y],
     "realtime_sim_chained": ["--mode", "realtime", "--sensor-set", "positions"],
     "realtime_hardware_open_loop": ["--backend", "hardware"],
-    "realtime_hardware_pd": ["--backend", "hardware", "--pd", "--kp", "3000", "--kd", "60"],
+    "realtime_hardware_pd": ["--backend", "hardware", *PD_ON_Y],
     "realtime_sim_topics": ["--mode", "realtime", "--loop", "topics"],
     "lockstep_host_chained": ["--mode", "lockstep", "--loop", "chained", "--no-evaluate"],
 }

@@ -22,6 +22,7 @@ from lifecycle_msgs.srv import ChangeState
 from rosutil import spin_until
 from sensor_msgs.msg import JointState
 
+from hopper_control.monitor import MAX_STANDARD_ERROR
 from hopper_description.parameters import default_params
 from hopper_hardware.wire import (
     C_ENABLE,
@@ -372,6 +373,19 @@ def test_link_cut_is_safe_and_recovers(bridge, ros):
 EMULATOR = ROOT / "install/hopper_hardware/lib/hopper_hardware/hardware_emulator"
 
 
+def emulator_process(env, board_port: int, bridge_port: int, key, summary, *args):
+    """The board emulator on ``board_port`` answering the bridge on ``bridge_port``, writing
+    its summary JSON to ``summary``; ``args``: more of its options."""
+    return subprocess.Popen(
+        [
+            str(EMULATOR),
+            *("--port", str(board_port), "--bridge-port", str(bridge_port)),
+            *("--summary", str(summary), "--key-file", str(key), *args),
+        ],
+        env=env,
+    )
+
+
 def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_path):
     """The emulator cuts the link for 0.3 s and corrupts 2 % of the frames both ways: the bridge
     detects the loss, zeroes, recovers, and drops (never applies) what was corrupted."""
@@ -386,14 +400,11 @@ def test_emulator_link_cut_and_corruption_against_the_bridge(ros_env, ros, tmp_p
         pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
         assert spin_until(ros, lambda: pub.get_subscription_count() > 0, 20.0)
         # The board starts after the bridge is up, as a robot is switched on.
-        emu = subprocess.Popen(
-            [
-                str(EMULATOR),
-                *("--port", str(board_port), "--bridge-port", str(bridge_port)),
-                *("--disconnect-at", "1.5", "--disconnect-for", "0.3", "--corrupt", "0.02"),
-                *("--duration", "4.0", "--summary", str(summary), "--key-file", str(key)),
-            ],
-            env=ros_env,
+        emu = emulator_process(
+            ros_env,
+            *(board_port, bridge_port, key, summary),
+            *("--disconnect-at", "1.5", "--disconnect-for", "0.3", "--corrupt", "0.02"),
+            *("--duration", "4.0"),
         )
         while emu.poll() is None:
             pub.publish(command(20.0))
@@ -426,14 +437,10 @@ def test_lockstep_board_counts_the_periods_it_stepped_unanswered(ros_env, ros, t
         try:
             pub = ros.create_publisher(ActuatorCommand, "actuator/command", qos_best_effort())
             assert spin_until(ros, lambda p=pub: p.get_subscription_count() > 0, 20.0)
-            emu = subprocess.Popen(
-                [
-                    str(EMULATOR),
-                    *("--port", str(board_port), "--bridge-port", str(bridge_port)),
-                    *("--lockstep", "--duration", "0.1" if answered else "0.01"),
-                    *("--summary", str(summary), "--key-file", str(key)),
-                ],
-                env=ros_env,
+            emu = emulator_process(
+                ros_env,
+                *(board_port, bridge_port, key, summary),
+                *("--lockstep", "--duration", "0.1" if answered else "0.01"),
             )
             while emu.poll() is None:
                 if answered:
@@ -630,7 +637,7 @@ def test_swap_simulator_for_bridge_and_emulator(ros_env, tmp_path):
     monitor = hw["poincare"]  # the unchanged monitor reports over the hardware path
     assert monitor and monitor["hop_index"] >= 9 and monitor["samples_used"] >= 8, monitor
     assert monitor["standard_error"] > 0.0, monitor  # noisy apexes: residuals, not zeros
-    if monitor["standard_error"] >= 0.1:  # the node's max_standard_error
+    if monitor["standard_error"] >= MAX_STANDARD_ERROR:  # the node's default
         assert not monitor["estimate_valid"], monitor
     if monitor["estimate_valid"]:
         assert monitor["max_modulus"] < 1.0, monitor

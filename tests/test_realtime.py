@@ -13,6 +13,7 @@ from test_graph import assert_ok, bringup, true_apexes
 from test_hardware import hardware_backend, skip_unless_the_machine_kept_time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from bench_realtime import PD_ON_Y
 from stall_injector import Injected
 
 
@@ -113,15 +114,7 @@ def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_d
     with Injected(seed=1) as injected:
         if injected.refused:  # no right to SCHED_FIFO: it could not take a CPU from the loop
             pytest.skip(injected.refused)
-        s = bringup(
-            ros_env,
-            traj_dir,
-            tmp_path,
-            "--hops",
-            "30",
-            *hardware_backend(),
-            *("--pd", "--kp", "3000", "--kd", "60"),
-        )
+        s = bringup(ros_env, traj_dir, tmp_path, "--hops", "30", *hardware_backend(), *PD_ON_Y)
     stalls = injected.figures
     assert all(c["stalls"] > 300 for c in stalls["cpus"]), stalls  # it did stall the CPUs
     # The stalls make the board itself late on about 3 % of its periods; twice that is the

@@ -33,6 +33,9 @@ from hopper_description.model import S as IDX
 KICK_MATCH = 0.02  # [s] a perturbation this close to an apex was applied at that apex
 # Coordinates a section may use (z_b' is fixed by the zero momentum of the apex).
 SECTION_COORDINATES = ("z_b", "y", "delta", "yd", "deltad")
+# Defaults of the validity rule (the monitor node's parameters start from them).
+MIN_SPREAD = 2e-4  # [m] apex spread in every section coordinate
+MAX_STANDARD_ERROR = 0.1  # of the spread-scaled Jacobian's entries (dimensionless)
 
 
 @dataclass
@@ -61,9 +64,9 @@ class PoincareMonitor:
         self,
         target_clearance: float,
         window: int = 12,
-        min_spread: float = 2e-4,
+        min_spread: float = MIN_SPREAD,
         max_condition: float = 1e6,
-        max_standard_error: float = 0.1,
+        max_standard_error: float = MAX_STANDARD_ERROR,
         section: tuple[str, ...] = ("z_b",),
     ):
         bad = [n for n in section if n not in SECTION_COORDINATES]

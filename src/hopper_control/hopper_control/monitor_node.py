@@ -34,7 +34,7 @@ from hopper_ros.node_util import (
     stamp_to_float,
 )
 
-from .monitor import PoincareMonitor
+from .monitor import MAX_STANDARD_ERROR, MIN_SPREAD, PoincareMonitor
 
 
 class MonitorNode(Node):
@@ -48,8 +48,14 @@ class MonitorNode(Node):
         )
         section = declare(self, "section", "z_b", "apex section coordinates")
         window = declare(self, "window", 12, "apex pairs in the fit", (3, 200))
-        spread = declare(self, "min_spread", 2e-4, "spread for a valid fit [m]", (0.0, 1.0))
-        se = declare(self, "max_standard_error", 0.1, "standard error for a valid fit", (0.0, 10.0))
+        spread = declare(self, "min_spread", MIN_SPREAD, "spread for a valid fit [m]", (0.0, 1.0))
+        se = declare(
+            self,
+            "max_standard_error",
+            MAX_STANDARD_ERROR,
+            "standard error for a valid fit",
+            (0.0, 10.0),
+        )
         self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
         self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
         names = tuple(s.strip() for s in section.split(",") if s.strip())
