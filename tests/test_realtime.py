@@ -121,6 +121,15 @@ def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_d
     # machine (seen: 7-16 % on a slow moment, with a sixth of the periods unanswered whatever
     # the loop did: the graph and the stalls then ask for more than the two CPUs give).
     skip_unless_the_machine_kept_time(s["board"], limit=0.06)
+    link = s["diagnostics"]["hopper_bridge: link"]["values"]
+    # The machine's throughput, which the board's lateness does not show: the chain's wall
+    # time per sample (read to command sent) is about 200 us on a quiet machine and 350-460 us
+    # under these stalls; at over half the period (seen: 940 us, with 650 us and a twentieth
+    # of the periods unanswered without stalls) the two CPUs cannot carry the graph and the
+    # stalls, and the loop's catching up is not what the run measures.
+    compute = float(link["compute_mean_us"])
+    if compute > 500.0:
+        pytest.skip(f"the machine is too slow: the chain took {compute:.0f} us per 1 ms sample")
     assert_ok(s)
     board = s["board"]
     unanswered = (board["cmd_late"] + board["cmd_missing"]) / board["periods"]
@@ -129,7 +138,6 @@ def test_real_time_hardware_backend_rides_out_stalls_of_its_cpus(ros_env, traj_d
     assert len(true) >= 24, s["hops"]
     error = np.median(np.abs(np.array(true) - 0.3))
     assert error < 0.005 and min(true) > 0.2, (true, unanswered, board["late_periods"])
-    link = s["diagnostics"]["hopper_bridge: link"]["values"]
     assert int(link["samples_superseded"]) > 0, link  # it did fall behind, and caught up
 
 
