@@ -45,7 +45,7 @@ from hopper_description.parameters import default_params, load_params
 from hopper_hardware.wire import write_key
 from hopper_msgs.msg import HopState
 from hopper_planning.optimize import ensure_trajectory
-from hopper_ros.node_util import qos_best_effort
+from hopper_ros.node_util import FORCED_EXIT, LOOP_DIED, qos_best_effort
 
 from .evaluation import RunEvaluation
 from .graph import GraphOptions, build_graph, namespace_remaps, ros_args
@@ -299,6 +299,7 @@ def main(argv=None) -> int:
         "target": w.eval.target_held(tolerance=a.apex_tolerance),
         "poincare": w.report,
         "diagnostics": w.diagnostics,
+        "loop_deaths": w.loop_deaths(),
         "model": a.model,
         "clearance": a.clearance,
         "mode": a.mode,
@@ -340,7 +341,10 @@ def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()
                 print(f"bringup: hop {h}: target clearance -> {c} m ({r1 and r2})")
         dead = sup.dead()
         if dead:
-            print(f"bringup: node(s) exited early: {dead}", file=sys.stderr)
+            rclpy.spin_once(node, timeout_sec=0.2)  # a dying loop's ERROR status, if on its way
+            print(f"bringup: node(s) exited early: {describe_exits(dead)}", file=sys.stderr)
+            for name, why in w.loop_deaths().items():
+                print(f"bringup: {name}: {why}", file=sys.stderr)
             return False
         if time.monotonic() - t0 > a.timeout:
             print(f"bringup: timeout after {a.timeout} s ({w.apexes} apexes)", file=sys.stderr)
@@ -348,6 +352,12 @@ def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()
     for _ in range(5):  # let the last Poincare report arrive
         rclpy.spin_once(node, timeout_sec=0.05)
     return True
+
+
+def describe_exits(codes: dict) -> dict:
+    """Exit codes with their meaning where the suite gives them one."""
+    meaning = {LOOP_DIED: "a loop thread died, robot left safe", FORCED_EXIT: "forced exit"}
+    return {r: f"{c} ({meaning[c]})" if c in meaning else c for r, c in codes.items()}
 
 
 def print_summary(s: dict):

@@ -28,6 +28,15 @@ class Watcher:
             node.create_subscription(HopState, "ground_truth", self.on_truth, qos_best_effort(100))
             node.create_subscription(HopState, "hop_state", self.on_est, qos_best_effort(100))
 
+    def loop_deaths(self) -> dict[str, str]:
+        """Status name -> why, for each status that reports a dead loop thread (ERROR, with
+        its ``thread`` and ``error``)."""
+        return {
+            name: d["message"]
+            for name, d in self.diagnostics.items()
+            if d["level"] == 2 and "thread" in d["values"]
+        }
+
     @property
     def apexes(self) -> int:
         return len(self.eval.apexes)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import gc
 import os
+import traceback
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,6 +46,33 @@ def freeze_gc() -> None:
     gc.collect()
     gc.freeze()
     gc.disable()
+
+
+@dataclass(frozen=True)
+class ThreadDeath:
+    """What ended a loop thread: its name, the exception and where it was raised."""
+
+    thread: str
+    error: str  # "<type>: <message>"
+    where: str  # the traceback's last frames
+
+    def __str__(self) -> str:
+        return f"thread '{self.thread}' died: {self.error}"
+
+
+def supervised(name: str, body, on_death):
+    """``body`` as the target of a loop thread named ``name``: an exception there is not the
+    end of the thread alone. ``on_death(ThreadDeath)`` is called once, in the dying thread,
+    before it ends (it puts the robot in its safe state and ends the process)."""
+
+    def run():
+        try:
+            body()
+        except BaseException as e:
+            where = "".join(traceback.format_exception(e, limit=-4))
+            on_death(ThreadDeath(name, f"{type(e).__name__}: {e}", where))
+
+    return run
 
 
 class PeriodTiming:
@@ -113,6 +142,8 @@ class PeriodicLoop:
     thread), freezes the collector once started, records its timing, and collects the young
     generation only in periods with slack. A loop that falls more than ``resync_after`` [s]
     behind (a stopped process) starts its schedule anew instead of racing to catch up.
+    An exception in ``body`` ends the loop and calls ``on_death(ThreadDeath)`` (see
+    :func:`supervised`); ``died`` then holds it.
     """
 
     def __init__(
@@ -124,6 +155,8 @@ class PeriodicLoop:
         cpu: int | None = None,
         ready=lambda: True,
         resync_after: float = 0.1,
+        on_death=None,
+        name: str = "control_loop",
     ):
         self.period = period
         self.body = body
@@ -134,6 +167,9 @@ class PeriodicLoop:
         self.timing = PeriodTiming(period)
         self.status: dict[str, str] = {}
         self.resyncs = 0
+        self.name = name
+        self.on_death = on_death
+        self.died: ThreadDeath | None = None
         self._running = False
         self._thread = None
 
@@ -141,12 +177,21 @@ class PeriodicLoop:
         import threading
 
         self._running = True
-        self._thread = threading.Thread(target=self._run, name="control_loop", daemon=True)
+        target = supervised(self.name, self._run, self._death)
+        self._thread = threading.Thread(target=target, name=self.name, daemon=True)
         self._thread.start()
 
-    def stop(self, timeout: float = 1.0):
+    def _death(self, death: ThreadDeath):
+        self.died = death
         self._running = False
-        if self._thread is not None:
+        if self.on_death is not None:
+            self.on_death(death)
+
+    def stop(self, timeout: float = 1.0):
+        import threading
+
+        self._running = False
+        if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout)
             self._thread = None
 
@@ -177,4 +222,5 @@ class PeriodicLoop:
             self.timing.collect_if_slack(due + T - done if self.paced else T)
 
     def summary(self) -> dict:
-        return {**self.status, **self.timing.summary(), "resyncs": self.resyncs}
+        died = {} if self.died is None else {"died": str(self.died)}
+        return {**self.status, **self.timing.summary(), "resyncs": self.resyncs, **died}

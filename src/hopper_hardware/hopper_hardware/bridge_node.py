@@ -46,20 +46,24 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from hopper_description.parameters import ParameterError, default_params, load_params
-from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc
+from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc, supervised
 from hopper_description.urdf import urdf_of
 from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
 from hopper_hardware.wire import F_ENABLED, INSECURE_KEY, KeyFileError, load_key
 from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import (
+    PublishGuard,
     declare,
     declare_robot_parameters,
+    hardware_id,
+    loop_died,
     qos_best_effort,
     qos_latched,
     qos_stream,
     robot_parameters,
     run_node,
     stamp_to_float,
+    status_name,
     time_msg,
 )
 from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
@@ -118,6 +122,8 @@ class BridgeNode(LifecycleNode):
         self.sock: socket.socket | None = None
         self._lock = threading.Lock()
         self._rx_thread: threading.Thread | None = None
+        self.died = None  # the receive thread's ThreadDeath, if it died
+        self.publish_guard = PublishGuard()
         self._running = False
         self._pubs = []
         self._timers = []
@@ -203,7 +209,8 @@ class BridgeNode(LifecycleNode):
         # The watchdogs tick in the receive thread (no 500 Hz timer competing for the GIL).
         self._timers = [self.create_timer(1.0, self.publish_diagnostics)]
         self._running = True
-        self._rx_thread = threading.Thread(target=self._receive_loop, daemon=True)
+        target = supervised("receive_loop", self._receive_loop, self.on_loop_death)
+        self._rx_thread = threading.Thread(target=target, name="receive_loop", daemon=True)
         self._rx_thread.start()
         self._send(self.core.safe_frame(self._now()))
         self.get_logger().info(
@@ -235,6 +242,13 @@ class BridgeNode(LifecycleNode):
         self._close()
         return TransitionCallbackReturn.SUCCESS
 
+    def on_loop_death(self, death):
+        """The receive thread died: zero current (three safe frames), ERROR at once, the
+        process ends (node_util.loop_died); the board's watchdog is the backstop."""
+        self.died = death
+        self._running = False
+        loop_died(self, death, self._safe_state, getattr(self, "pub_diag", None), "link")
+
     def _safe_state(self):
         with self._lock:
             core = self.core
@@ -259,7 +273,7 @@ class BridgeNode(LifecycleNode):
     def _close(self):
         self._safe_state()
         self._running = False
-        if self._rx_thread is not None:
+        if self._rx_thread is not None and self._rx_thread is not threading.current_thread():
             self._rx_thread.join(timeout=1.0)
             self._rx_thread = None
         for t in self._timers:
@@ -335,7 +349,8 @@ class BridgeNode(LifecycleNode):
                     continue
                 if self.chain is None:  # the topic loop: every sample, for its estimator
                     stamp = time_msg(got.stamp + wall_minus_mono)
-                    self.pub_js.publish(joint_state_msg(stamp, got.positions, NAN3, got.force))
+                    js = joint_state_msg(stamp, got.positions, NAN3, got.force)
+                    self.publish_guard.publish(self.pub_js, js)
                     continue
                 if sample is not None:  # a newer one follows: answer it only if in time
                     if core.answerable(sample, now):
@@ -361,8 +376,9 @@ class BridgeNode(LifecycleNode):
                 peer = (core.cfg.peer_host, core.cfg.peer_port)
             self._send(frame, peer)
         done = self._now()
-        self.pub_js.publish(joint_state_msg(stamp, sample.positions, NAN3, sample.force))
-        self.chain.publish()
+        js = joint_state_msg(stamp, sample.positions, NAN3, sample.force)
+        self.publish_guard.publish(self.pub_js, js)
+        self.publish_guard.call(self.chain.publish)
         if cmd is None:
             return
         self.timing.record(arrived - sample.stamp, done - arrived)
@@ -395,22 +411,31 @@ class BridgeNode(LifecycleNode):
                 return
             authenticated = self.core.authenticated
             c = dict(self.core.counters)
-            link_ok, active = self.core.link_ok, self.core.active
+            link_ok, active = self.core.link_ok and self.died is None, self.core.active
             theta = self.core.limits.thermal.theta
             lim = self.core.limits.limit() / self.core.cal.k_force
             lat = sorted(self.core.latency_samples[-1000:])
             board_enabled = bool(self.core.last_flags & F_ENABLED)
-        st = DiagnosticStatus(name=f"{self.get_name()}: link", hardware_id="hopper_board")
+        st = DiagnosticStatus(
+            name=status_name(self, "link"), hardware_id=hardware_id(self, "hopper_board")
+        )
         drops = sum(v for k, v in c.items() if k.startswith("rx_") and k != "rx_packets")
-        if not link_ok:
+        refused = self.publish_guard.failures
+        if self.died is not None:
+            st.level, st.message = DiagnosticStatus.ERROR, f"{self.died}: zero current"
+        elif not link_ok:
             st.level, st.message = DiagnosticStatus.ERROR, "link lost: zero current"
         elif drops or c["cmd_rejected_nonfinite"] or c["watchdog_zeroed"]:
             st.level, st.message = DiagnosticStatus.WARN, f"{drops} frames dropped"
+        elif refused:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"{refused} samples refused by the middleware"
         elif not authenticated:
             st.level, st.message = DiagnosticStatus.WARN, "insecure: no link key"
         else:
             st.level, st.message = DiagnosticStatus.OK, "ok"
         values = {**c, "link_ok": link_ok, "active": active, "board_enabled": board_enabled}
+        values.update(self.publish_guard.values())
         values["authentication"] = "HMAC-SHA256-128" if authenticated else "OFF (insecure)"
         values.update(self.rt_status)
         if self.chain is not None:

@@ -83,15 +83,28 @@ def robot_parameters(base, changed: dict):
     return params_from_dict({**base.as_dict(), **changed}, source=source)
 
 
-def publish_status(node, pub, what: str, level, message: str, values: dict):
-    """One DiagnosticStatus named '<node>: <what>' on /diagnostics."""
+def status_name(node, what: str) -> str:
+    """'<node>: <what>', the node by its fully qualified name without the leading slash
+    ('hopper_sim: simulator', 'robot1/hopper_sim: simulator'): two robots' statuses differ."""
+    return f"{node.get_fully_qualified_name().lstrip('/')}: {what}"
+
+
+def hardware_id(node, device: str = "hopper") -> str:
+    """The robot a status is about: ``device``, under the node's namespace ('robot1/hopper')."""
+    ns = node.get_namespace().strip("/")
+    return f"{ns}/{device}" if ns else device
+
+
+def publish_status(node, pub, what: str, level, message: str, values: dict, stamp=None):
+    """One DiagnosticStatus named '<node>: <what>' (:func:`status_name`) on /diagnostics,
+    stamped ``stamp`` (a builtin_interfaces Time; default: the node's clock)."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-    st = DiagnosticStatus(name=f"{node.get_name()}: {what}", hardware_id="hopper")
+    st = DiagnosticStatus(name=status_name(node, what), hardware_id=hardware_id(node))
     st.level, st.message = level, message
     st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
     arr = DiagnosticArray(status=[st])
-    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.header.stamp = node.get_clock().now().to_msg() if stamp is None else stamp
     pub.publish(arr)
 
 
@@ -180,6 +193,77 @@ _STOP: list[int] = []
 
 def _request_stop(*_):
     _STOP.append(1)
+
+
+LOOP_DIED = 70  # exit code of a process whose loop thread died (EX_SOFTWARE), after its safe stop
+_DEATHS: list = []  # the ThreadDeath of each loop thread of this process that died
+
+
+def loop_died(node, death, safe_stop, pub_diag=None, what: str = "loop") -> None:
+    """A loop thread of ``node`` died (``death``: a :class:`hopper_description.realtime.
+    ThreadDeath`); called in that thread. The robot first (``safe_stop()``: zero force,
+    disabled), then said at once (stderr, and ERROR on /diagnostics as '<node>: <what>'), then
+    the process ends: the spin loop sees it within its 0.1 s timeout, leaves every node safe
+    and exits with :data:`LOOP_DIED`."""
+    try:
+        safe_stop()
+    except Exception as e:  # the process ends regardless; the board's watchdog is the backstop
+        print(f"{node.get_name()}: safe stop failed: {e}", file=sys.stderr, flush=True)
+    _DEATHS.append(death)
+    print(
+        f"{node.get_fully_qualified_name()}: {death}; robot left safe, ending the process "
+        f"(exit {LOOP_DIED})\n{death.where}",
+        file=sys.stderr,
+        flush=True,
+    )
+    if pub_diag is not None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        values = {"thread": death.thread, "error": death.error, "exit_code": LOOP_DIED}
+        try:
+            publish_status(node, pub_diag, what, DiagnosticStatus.ERROR, str(death), values)
+        except Exception:  # publishing may be what failed: stderr and the exit code say it
+            pass
+    _STOP.append(1)
+
+
+def loop_death():
+    """The first loop thread death of this process, or None."""
+    return _DEATHS[0] if _DEATHS else None
+
+
+class PublishGuard:
+    """Publishing from a loop thread: a sample the middleware refuses (``RCLError``, e.g.
+    "cannot publish data" while a reliable subscriber is behind under load) is counted and the
+    loop goes on; introspection never ends the loop. ``failures`` and ``last`` (topic and
+    reason) are on the node's diagnostics."""
+
+    def __init__(self):
+        from rclpy._rclpy_pybind11 import RCLError
+
+        self._error = RCLError
+        self.failures = 0
+        self.last = ""
+
+    def publish(self, pub, msg) -> bool:
+        try:
+            pub.publish(msg)
+            return True
+        except self._error as e:
+            self.failures += 1
+            self.last = f"{pub.topic_name}: {e}"
+            return False
+
+    def call(self, fn) -> None:
+        """``fn()`` that publishes (a node's own publish method), refusals counted."""
+        try:
+            fn()
+        except self._error as e:
+            self.failures += 1
+            self.last = str(e)
+
+    def values(self) -> dict:
+        return {"publish_failures": self.failures, "publish_last_failure": self.last or "-"}
 
 
 FORCED_EXIT = 75  # exit code of a node whose shutdown stalled (see _shutdown_guard)
@@ -294,6 +378,8 @@ def run_nodes(factories, args=None, usage: str | None = None) -> None:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+    if _DEATHS:  # a loop thread died: the robot was left safe, the process is a failure
+        raise SystemExit(LOOP_DIED)
 
 
 TEARDOWN_ALARM = -signal.SIGALRM  # exit code of a process whose teardown stalled once safe

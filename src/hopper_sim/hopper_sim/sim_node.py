@@ -54,8 +54,10 @@ from hopper_description.urdf import urdf_of
 from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import Perturb, ResetSimulation
 from hopper_ros.node_util import (
+    PublishGuard,
     declare,
     declare_robot_parameters,
+    loop_died,
     publish_status,
     qos_best_effort,
     qos_events,
@@ -149,6 +151,7 @@ class SimulatorNode(Node):
         if lockstep:
             self.create_timer(self.resend, self.on_resend)
         self.loop = None
+        self.publish_guard = PublishGuard()
         if not lockstep or chain is not None:  # a loop thread: the clock, or free (lockstep)
             self.loop = PeriodicLoop(
                 cfg.period,
@@ -157,6 +160,7 @@ class SimulatorNode(Node):
                 priority=priority,
                 cpu=None if cpu < 0 else cpu,
                 ready=lambda: self._started,
+                on_death=self.on_loop_death,
             )
             self.loop.start()
         self.get_logger().info(
@@ -208,12 +212,15 @@ class SimulatorNode(Node):
             self._last_pub_wall = time.monotonic()
 
     def on_period(self):
-        """One period of the loop thread: sample k out, the chain's answer (or the command
-        scheduled for period k) applied, physics over the period."""
-        core = self.core
+        """One period of the loop thread: sample k measured, the chain's answer (or the command
+        scheduled for period k) applied, then the period's topics (introspection: a sample the
+        middleware refuses is counted, the loop goes on), physics over the period."""
+        core, guard = self.core, self.publish_guard
         with self._lock:
-            stamp_msg, pos, vel = self.publish_state()
+            stamp_msg, pos, vel = self.sample()
+            msgs = self.sample_msgs(stamp_msg, pos, vel)  # the state before this answer
             if self.chain is None:
+                self.publish_sample(msgs, guard)
                 core.watchdog(time.monotonic() - self._last_cmd_wall)
             else:
                 cmd = self.chain(stamp_msg, core.t, pos, vel, core.force)
@@ -221,33 +228,61 @@ class SimulatorNode(Node):
                     # The chain has no parameters or trajectory yet: the robot is held at its
                     # starting apex (as a user holds it) instead of falling uncontrolled.
                     core.command(0.0, enabled=False)
+                    self.publish_sample(msgs, guard)
                     if not self._chain_answered:
                         core.hold()  # the next sample is a new one, at the same state
                         return
                 else:
                     self._chain_answered = True
                     core.command_for(cmd.force, cmd.enabled, core.k)
-                self.chain.publish()
-            self.publish_events(core.step())
+                    self.publish_sample(msgs, guard)
+                guard.call(self.chain.publish)
+            events = core.step()
+            if events:
+                guard.call(lambda: self.publish_events(events))
+
+    def on_loop_death(self, death):
+        """The loop thread died: zero force, ERROR at once, the process ends (node_util)."""
+
+        def safe_stop():
+            with self._lock:
+                self.core.safe_stop()
+
+        loop_died(self, death, safe_stop, self.pub_diag, "simulator")
 
     def publish_events(self, events):
         for e in events:
             if e.kind in ("touchdown", "apex", "perturbation"):
                 self.pub_gt_events.publish(true_event_msg(e, self.core.model, self.epoch))
 
-    def publish_state(self):
+    def sample(self):
+        """The sample of this period: (stamp, positions [m], velocities [m/s])."""
+        pos, vel = self.core.measure()
+        return time_msg(self.epoch + self.core.t), pos, vel
+
+    def sample_msgs(self, stamp_msg, pos, vel) -> tuple:
+        """The sample's (/clock, joint_states, ground_truth) messages."""
         core = self.core
-        stamp_msg = time_msg(self.epoch + core.t)
         clock = Clock(clock=stamp_msg)
-        if self.pub_clock is not None:
-            self.pub_clock.publish(clock)
-        pos, vel = core.measure()
         js = joint_state_msg(stamp_msg, pos, vel, core.force)
-        gt = truth_msg(core.truth(), stamp_msg)
-        self.pub_js.publish(js)
-        self.pub_gt.publish(gt)
-        self._last_msgs = (clock, js, gt) if self.pub_clock is not None else None
+        return clock, js, truth_msg(core.truth(), stamp_msg)
+
+    def publish_sample(self, msgs, guard=None):
+        """/clock (lockstep), joint_states and ground_truth of one sample; with ``guard`` (the
+        loop thread) a refusal is counted, not raised."""
+        for pub, m in zip((self.pub_clock, self.pub_js, self.pub_gt), msgs, strict=True):
+            if pub is None:
+                continue
+            if guard is None:
+                pub.publish(m)
+            else:
+                guard.publish(pub, m)
+        self._last_msgs = msgs if self.pub_clock is not None else None
         self._last_pub_wall = time.monotonic()
+
+    def publish_state(self):
+        stamp_msg, pos, vel = self.sample()
+        self.publish_sample(self.sample_msgs(stamp_msg, pos, vel))
         return stamp_msg, pos, vel
 
     @property
@@ -289,7 +324,8 @@ class SimulatorNode(Node):
     def publish_diagnostics(self):
         c = self.core.counters
         bad = c["cmd_rejected_nonfinite"] + c["cmd_clamped_peak"]
-        level = DiagnosticStatus.WARN if bad else DiagnosticStatus.OK
+        refused = self.publish_guard.failures
+        level = DiagnosticStatus.WARN if bad or refused else DiagnosticStatus.OK
         values = {
             **c,
             "sim_time_s": f"{self.core.t:.3f}",
@@ -297,11 +333,19 @@ class SimulatorNode(Node):
             "domain": Domain(self.core.sim.domain).label,
             "thermal_theta": f"{self.core.limits.thermal.theta:.4f}",
         }
+        said = [f"{bad} bad commands"] if bad else []
+        if refused:
+            said.append(f"{refused} samples refused by the middleware")
+        msg = "; ".join(said) or "ok"
         if self.loop is not None:
             values.update(self.loop.summary())
+            values.update(self.publish_guard.values())
             values["loop"] = "chained" if self.chain is not None else "topics"
-        msg = f"{bad} bad commands" if bad else "ok"
-        publish_status(self, self.pub_diag, "simulator", level, msg, values)
+            if self.loop.died is not None:
+                level, msg = DiagnosticStatus.ERROR, str(self.loop.died)
+        # Stamped in the simulator's time (in lockstep /clock's, like every other stamp).
+        stamp = time_msg(self.epoch + self.core.t)
+        publish_status(self, self.pub_diag, "simulator", level, msg, values, stamp)
 
 
 def stamp(msg) -> float:

@@ -1,0 +1,69 @@
+"""Nothing dies silently: a loop thread that dies (the simulator's control loop, the bridge's
+receive loop) leaves the robot safe, says so at once (stderr, ERROR on /diagnostics), ends its
+process with LOOP_DIED, and the bringup names the thread and the error; a sample the
+middleware refuses to publish is counted and the loop goes on.
+
+The faults are injected from outside the product (``helpers/faults/sitecustomize.py`` on the
+children's PYTHONPATH): a control chain that raises, a publisher that raises RCLError."""
+
+import os
+
+import pytest
+from conftest import HELPERS
+from test_graph import assert_ok, bringup
+from test_hardware import hardware_backend
+
+from hopper_ros.node_util import LOOP_DIED
+
+
+@pytest.fixture(scope="module")
+def traj_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("trajectories")
+
+
+def with_fault(env: dict, fault: str) -> dict:
+    env = dict(env, HOPPER_TEST_FAULT=fault)
+    env["PYTHONPATH"] = os.pathsep.join([str(HELPERS / "faults"), env.get("PYTHONPATH", "")])
+    return env
+
+
+@pytest.mark.parametrize(
+    "backend, thread, status",
+    [
+        ((), "control_loop", "hopper_sim: simulator"),
+        (("hardware",), "receive_loop", "hopper_bridge: link"),
+    ],
+    ids=["simulator", "hardware"],
+)
+def test_a_dead_loop_thread_ends_its_process_safe_and_named(
+    ros_env, traj_dir, tmp_path, backend, thread, status
+):
+    args = ["--mode", "realtime", "--hops", "30"]
+    if backend:
+        args += hardware_backend()
+    env = with_fault(ros_env, "chain_raises_after:2.0")
+    s = bringup(env, traj_dir, tmp_path, *args, timeout=120)
+    assert s["_returncode"] == 1 and not s["ok"]
+    assert s["exit_codes"]["robot"] == LOOP_DIED, s["exit_codes"]
+    # Within seconds of the death, not at the bringup's timeout (100 s here).
+    assert s["wall_s"] < 20.0, s["wall_s"]
+    why = f"thread '{thread}' died: RuntimeError: injected fault"
+    assert why in s["_stderr"] and "robot left safe" in s["_stderr"]
+    assert f"bringup: node(s) exited early: {{'robot': '{LOOP_DIED} (a loop" in s["_stderr"]
+    assert s["loop_deaths"].get(status, "").startswith(why), s["loop_deaths"]
+    d = s["diagnostics"][status]
+    assert d["level"] == 2 and d["values"]["thread"] == thread
+    if backend:  # the board: its current zeroed by the bridge's safe frames, then no command
+        assert s["board"]["answered"] > 0 and s["exit_codes"]["board"] == 0
+
+
+def test_a_refused_publish_is_counted_and_the_loop_goes_on(ros_env, traj_dir, tmp_path):
+    env = with_fault(ros_env, "publish_refused:joint_states:3")
+    s = bringup(env, traj_dir, tmp_path, "--mode", "realtime", "--hops", "8", timeout=120)
+    assert_ok(s)
+    assert s["target"]["held"], s["target"]
+    d = s["diagnostics"]["hopper_sim: simulator"]
+    refused = int(d["values"]["publish_failures"])
+    assert refused > 1000 and d["level"] == 1, d  # a third of ~5000 samples: WARN
+    assert "samples refused by the middleware" in d["message"]
+    assert "cannot publish data" in d["values"]["publish_last_failure"]
