@@ -44,6 +44,9 @@ class Command:
 
 
 SAFE_STOP = Command(0.0, 0.0, 0.0, Source.SAFE, enabled=False)
+# The answer to a sample when nothing may play (no trajectory for this robot): zero force,
+# driver disabled, and an answer (a lockstep simulator steps on it; a safe stop it would not).
+DISABLED = Command(0.0, 0.0, 0.0, Source.NONE, enabled=False)
 
 
 @dataclass

@@ -8,11 +8,17 @@ Subscribes: hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_ms
 Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped with the
   hop_state it answers), /diagnostics.
 Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; the node
-  never optimizes), clearance [m] (settable at run time: switches at the next apex if its
-  file exists), kp [N/m], kd [N s/m] (PD on y, settable), lock_pulse_force [N],
+  never optimizes), clearance [m] (the target: settable at run time, switches at the next apex
+  if its file exists; a trajectory loaded by the service sets it to the file's), kp [N/m],
+  kd [N s/m] (PD on y, settable), lock_pulse_force [N],
   lock_pulse_duration [s], hop_state_timeout [s] (no hop_state for longer: motor disabled),
   control_period [s], mode (playback | zero: zero current, for drop tests).
 Services:   ~/load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
+
+New robot_parameters (a reset with another parameter file) drop what was playing: the
+trajectory of the target clearance is loaded for the new robot, and if there is none (or it
+was made for another robot) the motor is disabled, every sample is answered with zero force,
+and the diagnostics say ERROR with the reason until a trajectory for this robot is loaded.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from hopper_ros.node_util import (
 )
 from hopper_ros.ros_conversions import params_from_msg
 
-from .controller import SAFE_STOP, ControllerConfig, PlaybackController
+from .controller import DISABLED, SAFE_STOP, ControllerConfig, PlaybackController
 from .ros_conversions import command_msg
 from .trajectory_file import default_trajectory_dir, load_trajectory, trajectory_path
 
@@ -94,6 +100,8 @@ class ControllerNode(Node):
         )
         self.params: HopperParams | None = None
         self.ctl: PlaybackController | None = None
+        self.refusal = ""  # why nothing plays for the robot of robot_parameters
+        self._syncing = False  # the node sets its own clearance parameter (no reload)
         self.seq = 0
         self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
         latched = qos_latched()
@@ -115,33 +123,58 @@ class ControllerNode(Node):
         return load_trajectory(path, self.params)
 
     def on_params(self, msg):
-        self.params = params_from_msg(msg)
+        """A robot's parameters: what plays is checked against them anew. An unchanged set
+        keeps its controller; for a new one the target's trajectory is loaded, and without
+        one nothing plays (the motor disabled, ERROR on diagnostics)."""
+        params = params_from_msg(msg)
+        if self.ctl is not None and self.params is not None and params == self.params:
+            return
+        self.params = params
         limits = ActuatorLimits(self.params, thermal=False)
         try:
             tf = None if self.cfg.zero_current else self.load(self.clearance)
         except Exception as e:
-            self.get_logger().error(f"{e}; make it with `optimize` (hopper_planning)")
+            self.ctl = None  # the old trajectory was for another robot: never played on this
+            self.refusal = f"no trajectory for this robot at {self.clearance} m: {e}"
+            self.get_logger().error(
+                f"{self.refusal}; motor disabled (make it with `optimize`, hopper_planning, "
+                "or load one with ~/load_trajectory)"
+            )
             return
         self.ctl = PlaybackController(tf, limits, self.cfg)
+        self.refusal = ""
         self.get_logger().info("zero current" if tf is None else f"playing {tf.clearance} m")
 
     def on_set_parameters(self, params):
         for p in params:
-            if p.name == "clearance":
+            if p.name == "clearance" and not self._syncing:
                 if self.ctl is None or self.ctl.traj is None:
-                    return refuse("no trajectory playing")
+                    return refuse(f"no trajectory playing ({self.refusal or 'no robot yet'})")
                 try:
                     self.ctl.switch_at_next_apex(self.load(p.value))
                 except Exception as e:
                     return refuse(f"clearance {p.value} m: {e}")
+                self.clearance = float(p.value)
                 self.get_logger().info(f"target {p.value} m from the next apex")
+            elif p.name == "clearance":
+                self.clearance = float(p.value)
             elif p.name in ("kp", "kd"):
                 setattr(self.cfg, p.name, float(p.value))
         return SetParametersResult(successful=True)
 
+    def _set_clearance(self, clearance: float):
+        """The clearance parameter follows a trajectory loaded by path (the service)."""
+        self._syncing = True
+        try:
+            r = self.set_parameters([Parameter("clearance", value=float(clearance))])[0]
+            if not r.successful:  # outside the parameter's range: the file plays regardless
+                self.get_logger().warn(f"clearance parameter not set to {clearance}: {r.reason}")
+        finally:
+            self._syncing = False
+
     def on_load_trajectory(self, req, resp):
         """Load a trajectory file (checked against robot_parameters); it plays from the next
-        apex."""
+        apex (at once if nothing plays), and the clearance parameter becomes the file's."""
         if self.params is None:
             resp.success, resp.message = False, "no robot_parameters yet"
             return resp
@@ -152,8 +185,11 @@ class ControllerNode(Node):
             return resp
         if self.ctl is None:  # nothing was playing: play it now
             self.ctl = PlaybackController(tf, ActuatorLimits(self.params, thermal=False), self.cfg)
+            self.refusal = ""
+            self.get_logger().info(f"playing {tf.clearance} m ({req.path})")
         else:
             self.ctl.switch_at_next_apex(tf)
+        self._set_clearance(tf.clearance)
         resp.success, resp.message = True, f"{req.path} plays from the next apex"
         resp.model, resp.clearance, resp.cost = tf.model, tf.clearance, tf.cost
         return resp
@@ -166,6 +202,8 @@ class ControllerNode(Node):
 
     def on_state(self, msg: HopState):
         if self.ctl is None:
+            if self.refusal:  # nothing for this robot: every sample answered, motor disabled
+                self.publish_command(DISABLED, msg.header.stamp)
             return
         c = self.ctl.command(
             msg.time_since_touchdown,
@@ -197,11 +235,16 @@ class ControllerNode(Node):
     def publish_diagnostics(self):
         values = dict(self.counts)
         ctl = self.ctl
+        values["target_clearance"] = f"{self.clearance:.3f}"
         if ctl is not None and ctl.traj is not None:
             values["clearance"] = f"{ctl.traj.clearance:.3f}"
         stopped = ctl is not None and ctl.stopped
-        level = DiagnosticStatus.WARN if stopped or ctl is None else DiagnosticStatus.OK
-        msg = "safe stop" if stopped else ("playing" if ctl else "no trajectory")
+        if self.refusal:
+            level, msg = DiagnosticStatus.ERROR, f"motor disabled: {self.refusal}"
+        elif stopped or ctl is None:
+            level, msg = DiagnosticStatus.WARN, "safe stop" if stopped else "no trajectory"
+        else:
+            level, msg = DiagnosticStatus.OK, "playing"
         publish_status(self, self.pub_diag, "controller", level, msg, values)
 
 
