@@ -7,6 +7,8 @@ The faults are injected from outside the product (``helpers/faults/sitecustomize
 children's PYTHONPATH): a control chain that raises, a publisher that raises RCLError."""
 
 import os
+import sys
+import time
 
 import pytest
 from conftest import HELPERS
@@ -67,3 +69,42 @@ def test_a_refused_publish_is_counted_and_the_loop_goes_on(ros_env, traj_dir, tm
     assert refused > 1000 and d["level"] == 1, d  # a third of ~5000 samples: WARN
     assert "samples refused by the middleware" in d["message"]
     assert "cannot publish data" in d["values"]["publish_last_failure"]
+
+
+class Spec:
+    """A lifecycle process of the supervisor's kind (role, node name, command)."""
+
+    def __init__(self, role, node_name, cmd):
+        self.role, self.node_name, self.lifecycle, self.cmd = role, node_name, True, cmd
+
+    def command(self):
+        return self.cmd
+
+
+def test_the_bringup_waits_for_a_slow_robot_and_names_a_dead_one(ros_env, ros):
+    """Readiness, not a fixed time: a robot process that joins the graph 12 s late (more than
+    the old fixed 10 s wait) is configured and activated; one that died is named with its
+    code, at once."""
+    from hopper_bringup.supervisor import StartError, Supervisor
+
+    slow = Spec(
+        "robot",
+        "slow_robot",
+        [sys.executable, str(HELPERS / "slow_lifecycle_node.py"), "12", "slow_robot"],
+    )
+    sup = Supervisor([slow], ros_env, ros, log=lambda s: None)
+    sup.start()
+    try:
+        t0 = time.monotonic()
+        assert sup.activate(wait=0.0)
+        assert time.monotonic() - t0 > 10.0
+    finally:
+        sup.stop()
+    dead = Spec("robot", "dead_robot", [sys.executable, "-c", "raise SystemExit(3)"])
+    sup = Supervisor([dead], ros_env, ros, log=lambda s: None)
+    sup.start()
+    t0 = time.monotonic()
+    with pytest.raises(StartError, match="robot exited with code 3 before its service"):
+        sup.activate()
+    assert time.monotonic() - t0 < 5.0
+    sup.stop()

@@ -376,10 +376,14 @@ def print_summary(s: dict):
             + (f" {un if un is not None else '-':>10}" if board else "")
         )
     e = s["estimator"]
-    print(
-        f"estimator: {100 * e['domain_agreement']:.2f} % of {e['samples_compared']} samples "
-        f"in the true domain, touchdown delay max {1e3 * e['touchdown_delay_s_max']:.2f} ms"
+    agreement = (
+        f"{100 * e['domain_agreement']:.2f} % of {e['samples_compared']} samples in the true domain"
+        if e["samples_compared"]
+        else "not compared with ground truth sample by sample (--evaluate)"
     )
+    delay = e["touchdown_delay_s_max"]
+    delay = f"{1e3 * delay:.2f} ms" if delay == delay else "- (no true touchdowns)"
+    print(f"estimator: {agreement}, touchdown delay max {delay}")
     t = s["target"]
     print(
         f"target: {'held' if t['held'] else 'NOT held'} (max |apex error| "

@@ -57,10 +57,18 @@ class Supervisor:
                     raise StartError(f"recorder failed to start: {line.strip()}")
                 time.sleep(1.0)
 
-    def change_state(self, spec: NodeSpec, transition: int, timeout=10.0) -> bool:
-        cli = self.node.create_client(ChangeState, f"{spec.node_name}/change_state")
+    def change_state(
+        self, spec: NodeSpec, transition: int, timeout=10.0, start_limit: float | None = None
+    ) -> bool:
+        """One lifecycle transition. ``start_limit`` [s]: the node may still be starting (a
+        loaded machine, numba's cache): wait for its service while its process lives, up to
+        that long, then raise StartError naming what was missing."""
+        name = f"{spec.node_name}/change_state"
+        cli = self.node.create_client(ChangeState, name)
         try:
-            if not cli.wait_for_service(timeout_sec=timeout):
+            if start_limit is not None:
+                self._wait_for_service(cli, spec, name, start_limit)
+            elif not cli.wait_for_service(timeout_sec=timeout):
                 return False
             fut = cli.call_async(ChangeState.Request(transition=Transition(id=transition)))
             rclpy.spin_until_future_complete(self.node, fut, timeout_sec=timeout)
@@ -68,15 +76,35 @@ class Supervisor:
         finally:
             self.node.destroy_client(cli)
 
-    def activate(self, ready=lambda: True, wait: float = 30.0) -> bool:
+    def _wait_for_service(self, cli, spec: NodeSpec, name: str, limit: float):
+        t0 = time.monotonic()
+        while not cli.wait_for_service(timeout_sec=0.5):
+            p = self.procs.get(spec.role)
+            if p is not None and p.poll() is not None:
+                raise StartError(
+                    f"{spec.role} exited with code {p.returncode} before its service {name} "
+                    "appeared"
+                )
+            if time.monotonic() - t0 > limit:
+                raise StartError(
+                    f"{spec.role}: no service {name} within {limit:.0f} s of asking (its "
+                    "process is alive but not on the graph: still starting, or another "
+                    "ROS_DOMAIN_ID?)"
+                )
+
+    def activate(self, ready=lambda: True, wait: float = 30.0, start_limit=120.0) -> bool:
         """Configure the lifecycle nodes, wait until ``ready()`` (for example the estimator
         publishing), then activate them."""
         ok = True
         for s in (s for s in self.specs if s.lifecycle):
-            configured = self.change_state(s, Transition.TRANSITION_CONFIGURE)
+            configured = self.change_state(
+                s, Transition.TRANSITION_CONFIGURE, timeout=30.0, start_limit=start_limit
+            )
             t0 = time.monotonic()
             while configured and not ready() and time.monotonic() - t0 < wait:
                 rclpy.spin_once(self.node, timeout_sec=0.05)
+            if configured and not ready():
+                self.log(f"{s.role}: configured, but no hop_state within {wait:.0f} s")
             time.sleep(0.5)  # the controller's first hop_state too
             active = configured and self.change_state(s, Transition.TRANSITION_ACTIVATE)
             self.log(f"{s.role}: configured {configured}, ready {ready()}, active {active}")

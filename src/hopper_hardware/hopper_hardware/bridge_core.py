@@ -276,3 +276,31 @@ class BridgeCore:
             for k in list(self._sent_at)[:500]:
                 del self._sent_at[k]
         return frame
+
+
+class RecentFaults:
+    """What went wrong on the link lately, for a status: counters compared with their values
+    at the previous call; a rise is said (by name and count) for ``hold`` [s], then the status
+    is clean again."""
+
+    def __init__(self, hold: float = 5.0):
+        self.hold = hold
+        self._before: dict[str, int] = {}
+        self._said, self._until = "", -math.inf
+
+    def update(self, now: float, **counters: int) -> str:
+        """``now`` [s]; ``counters``: name -> running count. Returns "" or what rose, e.g.
+        "watchdog zeroings +1 in the last 5 s"."""
+        before = self._before or {}  # the first call: everything counted since the start
+        self._before = dict(counters)
+        rose = [
+            f"{name.replace('_', ' ')} +{n - before.get(name, 0)}"
+            for name, n in counters.items()
+            if n > before.get(name, 0)
+        ]
+        if rose:
+            self._said, self._until = (
+                f"{', '.join(rose)} in the last {self.hold:g} s",
+                now + self.hold,
+            )
+        return self._said if now < self._until else ""

@@ -48,7 +48,7 @@ from std_msgs.msg import String
 from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_description.realtime import PeriodTiming, configure_process, freeze_gc, supervised
 from hopper_description.urdf import urdf_of
-from hopper_hardware.bridge_core import BridgeConfig, BridgeCore
+from hopper_hardware.bridge_core import BridgeConfig, BridgeCore, RecentFaults
 from hopper_hardware.wire import F_ENABLED, INSECURE_KEY, KeyFileError, load_key
 from hopper_msgs.msg import ActuatorCommand
 from hopper_ros.node_util import (
@@ -124,6 +124,7 @@ class BridgeNode(LifecycleNode):
         self._rx_thread: threading.Thread | None = None
         self.died = None  # the receive thread's ThreadDeath, if it died
         self.publish_guard = PublishGuard()
+        self.recent_faults = RecentFaults()
         self._running = False
         self._pubs = []
         self._timers = []
@@ -232,10 +233,12 @@ class BridgeNode(LifecycleNode):
 
     def on_cleanup(self, state: State) -> TransitionCallbackReturn:
         self._close()
+        self.get_logger().info("unconfigured: zero current, driver disabled, link closed")
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: State) -> TransitionCallbackReturn:
         self._close()
+        self.get_logger().info("finalized: zero current, driver disabled, link closed")
         return TransitionCallbackReturn.SUCCESS
 
     def on_error(self, state: State) -> TransitionCallbackReturn:
@@ -421,12 +424,18 @@ class BridgeNode(LifecycleNode):
         )
         drops = sum(v for k, v in c.items() if k.startswith("rx_") and k != "rx_packets")
         refused = self.publish_guard.failures
+        recent = self.recent_faults.update(
+            time.monotonic(),
+            frames_dropped=drops,
+            non_finite_commands_rejected=c["cmd_rejected_nonfinite"],
+            watchdog_zeroings=c["watchdog_zeroed"],
+        )
         if self.died is not None:
             st.level, st.message = DiagnosticStatus.ERROR, f"{self.died}: zero current"
         elif not link_ok:
             st.level, st.message = DiagnosticStatus.ERROR, "link lost: zero current"
-        elif drops or c["cmd_rejected_nonfinite"] or c["watchdog_zeroed"]:
-            st.level, st.message = DiagnosticStatus.WARN, f"{drops} frames dropped"
+        elif recent:
+            st.level, st.message = DiagnosticStatus.WARN, recent
         elif refused:
             st.level = DiagnosticStatus.WARN
             st.message = f"{refused} samples refused by the middleware"

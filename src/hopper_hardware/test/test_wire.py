@@ -568,3 +568,19 @@ def test_clock_mapping_is_fixed_while_active():
         for k, d in ((3, 0.0004), (4, 0.0002), (5, 0.0009))  # still less delay: kept
     ]
     assert np.diff(stamps) == pytest.approx([0.001, 0.001], abs=1e-12)  # the board's spacing
+
+
+def test_the_link_status_names_what_rose_and_clears_when_the_link_is_clean():
+    from hopper_hardware.bridge_core import RecentFaults
+
+    r = RecentFaults(hold=5.0)
+    assert r.update(0.0, frames_dropped=0, watchdog_zeroings=0) == ""
+    said = r.update(1.0, frames_dropped=0, watchdog_zeroings=1)
+    assert said == "watchdog zeroings +1 in the last 5 s"  # not "0 frames dropped"
+    assert r.update(2.0, frames_dropped=3, watchdog_zeroings=1) == (
+        "frames dropped +3 in the last 5 s"
+    )
+    assert r.update(6.9, frames_dropped=3, watchdog_zeroings=1) != ""  # held
+    assert r.update(7.1, frames_dropped=3, watchdog_zeroings=1) == ""  # clean again
+    first = RecentFaults().update(0.0, frames_dropped=2)  # counted before the first status
+    assert first.startswith("frames dropped +2")
