@@ -271,8 +271,8 @@ def test_killed_controller_zeroes_the_current_within_the_watchdog(bridge, ros_en
     assert zero, "the bridge never zeroed the current"
     gap = zero[0][0] - t_last
     assert zero[0][1].flags & C_SAFE
-    # watchdog_timeout 20 ms, checked every 2 ms; the margin is for a loaded 2-core machine
-    assert gap <= 0.020 + 0.010, f"zeroed {1e3 * gap:.1f} ms after the last command"
+    # watchdog_timeout 15 ms, checked every 2 ms: zero force within 20 ms of the death
+    assert gap <= 0.020, f"zeroed {1e3 * gap:.1f} ms after the last command"
     assert all(p.current_ma == 0 for _, p in after[last_on + 1 :])
     print(f"watchdog: zero current {1e3 * gap:.1f} ms after the last command")
 

@@ -6,13 +6,18 @@ middleware refuses to publish is counted and the loop goes on.
 The faults are injected from outside the product (``helpers/faults/sitecustomize.py`` on the
 children's PYTHONPATH): a control chain that raises, a publisher that raises RCLError."""
 
+import json
 import os
+import signal
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from conftest import HELPERS
-from test_graph import assert_ok, bringup
+from rosutil import spin_until
+from test_graph import BRINGUP, assert_ok, bringup
 from test_hardware import hardware_backend
 
 from hopper_ros.node_util import LOOP_DIED
@@ -108,3 +113,68 @@ def test_the_bringup_waits_for_a_slow_robot_and_names_a_dead_one(ros_env, ros):
         sup.activate()
     assert time.monotonic() - t0 < 5.0
     sup.stop()
+
+
+def children(pid: int) -> dict[int, str]:
+    """The child processes of ``pid``: pid -> command line."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def test_a_killed_control_loop_host_leaves_zero_current_within_20_ms(
+    ros_env, ros, traj_dir, tmp_path
+):
+    """SIGKILL of the chained host (bridge, estimator and controller in one process) while the
+    robot hops: nothing of it can send a safe frame; the board's own watchdog zeroes the
+    current within 20 ms of the last command it applied."""
+    from hopper_msgs.msg import HopEvent
+    from hopper_ros.node_util import qos_events
+
+    apexes = []
+    ros.create_subscription(
+        HopEvent,
+        "hop_events",
+        lambda m: m.event == HopEvent.APEX and apexes.append(m),
+        qos_events(),
+    )
+    out = tmp_path / "summary.json"
+    cmd = [
+        str(BRINGUP),
+        "--trajectory-dir",
+        str(traj_dir),
+        "--json",
+        str(out),
+        "--hops",
+        "100",
+        "--timeout",
+        "100",
+        *hardware_backend(),
+    ]
+    p = subprocess.Popen(
+        cmd, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        # Hop 3's apex: the robot hops under the board's current.
+        assert spin_until(ros, lambda: len(apexes) >= 3 or p.poll() is not None, 90)
+        hosts = [k for k, c in children(p.pid).items() if "composed" in c]
+        assert len(hosts) == 1, children(p.pid)
+        os.kill(hosts[0], signal.SIGKILL)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    s = json.loads(out.read_text())
+    assert s["exit_codes"]["robot"] == -signal.SIGKILL, (s["exit_codes"], err[-2000:])
+    board = s["board"]
+    assert board["watchdog"] >= 1, board
+    print(f"board watchdog: zero current {board['watchdog_gap_max_ms']} ms after the last command")
+    assert 0 < board["watchdog_gap_max_ms"] <= 20.0, board

@@ -9,7 +9,7 @@ hopper_bridge:
     peer_port: 27000
     local_host: 127.0.0.1     # bind address of the bridge
     local_port: 27001
-    watchdog_timeout: 0.02    # s
+    watchdog_timeout: 0.015   # s
     link_timeout: 0.05        # s, no sensor frame: link lost, driver disabled
     spring_sensor: true
     actuation_delay_periods: 2

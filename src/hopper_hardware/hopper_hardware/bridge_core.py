@@ -66,7 +66,7 @@ COUNTERS = (
 class BridgeConfig:
     peer_host: str = "127.0.0.1"
     peer_port: int = 27000  # the board's port
-    watchdog_timeout: float = 0.02  # [s] zero the current when commands stop this long
+    watchdog_timeout: float = 0.015  # [s] zero the current when commands stop this long
     link_timeout: float = 0.05  # [s] no sensor frame this long: link lost
     keepalive_period: float = 0.01  # [s] zero frames while idle or in the safe state
     hello_period: float = 0.1  # [s] HELLOs while there is no session or the link is lost

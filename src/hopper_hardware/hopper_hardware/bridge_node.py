@@ -97,7 +97,7 @@ class BridgeNode(LifecycleNode):
             self, "insecure", False, "run without a link key: frames authenticate nothing"
         )
         self.watchdog = declare(
-            self, "watchdog_timeout", 0.02, "zero current after [s] without commands", (1e-3, 1.0)
+            self, "watchdog_timeout", 0.015, "zero current after [s] without commands", (1e-3, 1.0)
         )
         self.link_timeout = declare(
             self, "link_timeout", 0.05, "link lost after [s] without sensors", (2e-3, 10.0)

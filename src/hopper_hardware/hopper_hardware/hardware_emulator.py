@@ -82,7 +82,7 @@ class Board:
         params,
         clearance: float,
         period: float = 1e-3,
-        watchdog: float = 0.05,
+        watchdog: float = 0.015,
         seed=0,
         key: bytes = INSECURE_KEY,
     ):
@@ -113,6 +113,9 @@ class Board:
             "cmd_late_board_behind": 0,
             "cmd_missing_board_behind": 0,
             "watchdog": 0,
+            # The longest time from a last command to the start of the period whose current
+            # the watchdog zeroed [ms] (a dead host: the bridge's process killed).
+            "watchdog_gap_max_ms": 0.0,
             "late_periods": 0,  # the board's own loop sampled late
         }
         self.pending: dict[int, CommandPacket] = {}  # sensor sequence -> command for its period
@@ -198,9 +201,13 @@ class Board:
     def step(self) -> list:
         """One control period of physics with the current held; returns the events."""
         if self.current_ma and self.t - self._last_cmd_t > self.watchdog:
+            gap = self.t - self._last_cmd_t  # [s] from the last command to zero current
             self.current_ma = 0  # the board's own watchdog: the bridge has gone quiet
             self.watchdog_tripped = True
             self.counters["watchdog"] += 1
+            self.counters["watchdog_gap_max_ms"] = max(
+                self.counters["watchdog_gap_max_ms"], round(1e3 * gap, 3)
+            )
         self.t += self.period
         if self.hold:
             if not self.enabled:
@@ -424,7 +431,13 @@ def main(argv=None) -> int:
     ap.add_argument("--bridge-port", type=int, default=27001)
     ap.add_argument("--clearance", type=float, default=0.3, help="initial apex clearance [m]")
     ap.add_argument("--period", type=float, default=1e-3, help="control period [s]")
-    ap.add_argument("--watchdog", type=float, default=0.05, help="board watchdog [s]")
+    ap.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.015,
+        help="board watchdog [s]: zero current this long after the last command (the bridge "
+        "answers every period, so 15 missed periods are a dead host: zero within 16 ms)",
+    )
     ap.add_argument("--duration", type=float, help="stop after this many seconds")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(

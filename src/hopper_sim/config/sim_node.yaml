@@ -11,7 +11,7 @@ hopper_sim:
     noise_scale: 1.0          # sensor noise multiplier
     quantize: true            # positions to encoder counts
     seed: 0
-    watchdog_timeout: 0.02    # s, real time: zero force without commands
+    watchdog_timeout: 0.015   # s, real time: zero force without commands
     resend_timeout: 0.05      # s, lockstep: republish the state if no command came
     perturb_every: 0          # apexes between kicks, 0: never
     perturb_size: 0.005       # m

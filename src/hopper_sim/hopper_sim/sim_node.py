@@ -99,7 +99,7 @@ class SimulatorNode(Node):
             period=declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02)),
             clearance=declare(self, "initial_clearance", 0.3, "initial apex [m]", (0.0, 1.0)),
             watchdog_timeout=declare(
-                self, "watchdog_timeout", 0.02, "zero force after [s]", (1e-3, 1.0)
+                self, "watchdog_timeout", 0.015, "zero force after [s]", (1e-3, 1.0)
             ),
             perturb_every=declare(self, "perturb_every", 0, "perturb every n apexes", (0, 1000)),
             perturb_size=declare(self, "perturb_size", 0.005, "apex height kick [m]", (0.0, 0.1)),
