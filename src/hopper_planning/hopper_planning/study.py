@@ -27,7 +27,7 @@ from pathlib import Path
 import yaml
 
 from . import calibrate_study, design_study, robustness_study
-from .study_runner import expand_grid, run_tasks, write_table
+from .study_runner import StudyIncomplete, expand_grid, run_tasks, write_table
 
 STUDIES = {
     "design": design_study,
@@ -57,6 +57,9 @@ def load_config(path: Path | None, study) -> dict:
     return cfg
 
 
+INCOMPLETE = 3  # exit code: some tasks have no result (lost worker or scheduler); rerun
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="study", description=__doc__.split("\n\n")[0])
     ap.add_argument("kind", choices=sorted(STUDIES))
@@ -72,16 +75,20 @@ def main(argv=None) -> int:
     def log(msg):
         print(msg, flush=True)
 
-    if "settings" in cfg:
-        rows = study.drive(cfg["settings"], a.out, a.scheduler, a.workers, log)
-    else:
-        try:
-            tasks = expand_grid(cfg["grid"])
-        except ValueError as e:
-            raise SystemExit(f"study: {e}") from None
-        rows = run_tasks(
-            a.kind, study.VERSION, tasks, study.run_point, a.out, a.scheduler, a.workers, log
-        )
+    try:
+        if "settings" in cfg:
+            rows = study.drive(cfg["settings"], a.out, a.scheduler, a.workers, log)
+        else:
+            try:
+                tasks = expand_grid(cfg["grid"])
+            except ValueError as e:
+                raise SystemExit(f"study: {e}") from None
+            rows = run_tasks(
+                a.kind, study.VERSION, tasks, study.run_point, a.out, a.scheduler, a.workers, log
+            )
+    except StudyIncomplete as e:
+        print(e, file=sys.stderr, flush=True)
+        return INCOMPLETE
     write_table(rows, a.out / "results.csv")
     figs = study.figures(rows, a.out)
     (a.out / "report.md").write_text(study.report(rows, a.out, figs))

@@ -4,9 +4,11 @@ resumed after an interruption, failures recorded.
 Each task is a mapping of plain values (a grid point). Its key is the SHA-256 of the study's
 name, its code version and the task, so a finished task is found again in ``<out>/tasks/``
 (one JSON file each, written whole or not at all) and an interrupted study runs only the
-missing ones. A task that raises records its error and the study goes on; so does one whose
-worker died. The cluster is a ``LocalCluster`` of worker processes by default, or any running
-scheduler (``address``: SSH, SLURM, Kubernetes clusters via the Dask deployment packages).
+missing ones. A task that raises records its error and the study goes on. A task whose worker
+or scheduler was lost has no result: it is not stored, the study runs every other task and
+then ends with :class:`StudyIncomplete` (a rerun runs the lost ones). The cluster is a
+``LocalCluster`` of worker processes by default, or any running scheduler (``address``: SSH,
+SLURM, Kubernetes clusters via the Dask deployment packages).
 """
 
 from __future__ import annotations
@@ -21,6 +23,21 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
+
+LOST = "worker lost:"  # the error of a task without a result (stored so by older versions)
+
+
+class StudyIncomplete(RuntimeError):
+    """Tasks that have no result because their worker or the scheduler was lost."""
+
+    def __init__(self, study: str, lost: dict[str, str], total: int):
+        self.lost = lost
+        first = next(iter(lost.values()))
+        super().__init__(
+            f"study {study}: {len(lost)} of {total} tasks have no result (worker or scheduler "
+            f"lost: {first}); nothing is concluded from part of the grid, run the study again "
+            "to run them"
+        )
 
 
 def expand_grid(grid: dict[str, list]) -> list[dict]:
@@ -92,13 +109,20 @@ def run_tasks(
         f = cache / f"{k}.json"
         if f.exists():
             try:
-                results[k] = json.loads(f.read_text())["result"]
+                res = json.loads(f.read_text())["result"]
             except (OSError, ValueError, KeyError):
                 f.unlink()  # a torn file of an older writer: run the task again
+                continue
+            if str(res.get("error", "")).startswith(LOST):
+                f.unlink()  # not a result (an older version stored it): run it again
+                continue
+            results[k] = res
     todo = [(k, t) for k, t in zip(keys, tasks, strict=True) if k not in results]
     log(f"study {study}: {len(tasks)} tasks, {len(tasks) - len(todo)} cached, {len(todo)} to run")
     if todo:
-        _run_on_dask(study, todo, fn, cache, results, address, workers, len(tasks), log)
+        lost = _run_on_dask(study, todo, fn, cache, results, address, workers, len(tasks), log)
+        if lost:
+            raise StudyIncomplete(study, lost, len(tasks))
     rows = []
     for k, t in zip(keys, tasks, strict=True):
         rows.append({**t, **results[k], "key": k})
@@ -122,6 +146,7 @@ def _run_on_dask(study, todo, fn, cache, results, address, workers, total, log):
         client = Client(cluster)
     log(f"study {study}: on {client.scheduler.address} ({len(client.nthreads())} workers)")
     progress = Progress(total, total - len(todo), log)
+    lost: dict[str, str] = {}  # key -> why the task has no result
     try:
         futures = {
             client.submit(guarded, fn, t, key=f"{study}-{k}", pure=False): (k, t) for k, t in todo
@@ -129,16 +154,22 @@ def _run_on_dask(study, todo, fn, cache, results, address, workers, total, log):
         for fut in as_completed(futures):
             k, t = futures[fut]
             try:
-                res = fut.result()
-            except Exception as e:  # the worker died (killed, out of memory)
-                res = {"ok": False, "error": f"worker lost: {type(e).__name__}: {e}", "wall_s": 0}
+                res = fut.result()  # guarded: a task's own exception is in its result
+            except Exception as e:  # its worker died (killed, out of memory), or the scheduler
+                lost[k] = f"{type(e).__name__}: {e}"
+                log(f"study: {json.dumps(t)} has no result: {LOST} {lost[k]}")
+                continue
             results[k] = res
             _write_atomic(cache / f"{k}.json", {"task": t, "result": res})
             progress.step(json.dumps(t), res["ok"])
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        for closing in (client, cluster):
+            try:
+                if closing is not None:
+                    closing.close()
+            except Exception as e:  # a scheduler already gone: the results are kept
+                log(f"study {study}: closing the cluster: {type(e).__name__}: {e}")
+    return lost
 
 
 def _write_atomic(path: Path, data: dict):

@@ -49,3 +49,37 @@ def test_the_design_grid_spans_single_to_stiff_parallel_springs():
     assert p.model == "double" and p.k_p == pytest.approx(1.5 * p.k_s)
     with pytest.raises(ValueError):
         params_of(-1.0)
+
+
+def _dies_unless_allowed(task):
+    """A task whose worker process dies (killed, out of memory) until a marker file exists."""
+    import os
+    from pathlib import Path
+
+    if task["x"] == 2 and not Path(task["marker"]).exists():
+        os._exit(1)
+    return {"y": 10 * task["x"]}
+
+
+def test_a_lost_worker_is_not_a_result_and_is_run_again(tmp_path):
+    import dask
+    import distributed  # noqa: F401 - its config defaults before the override below
+
+    from hopper_planning.study_runner import LOST, StudyIncomplete, run_tasks
+
+    marker = tmp_path / "allowed"
+    tasks = [{"x": x, "marker": str(marker)} for x in (1, 2, 3)]
+    out = tmp_path / "study"
+    logs = []
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with pytest.raises(StudyIncomplete, match="1 of 3 tasks have no result"):
+            run_tasks("t", "1", tasks, _dies_unless_allowed, out, workers=2, log=logs.append)
+    assert any(LOST in m for m in logs), logs
+    assert len(list((out / "tasks").glob("*.json"))) == 2  # the lost one is not stored
+    # An older version stored a lost worker as a result: that file is not a result either.
+    stored = {"task": tasks[1], "result": {"ok": False, "error": f"{LOST} KilledWorker: x"}}
+    (out / "tasks" / f"{task_key('t', '1', tasks[1])}.json").write_text(json.dumps(stored))
+    marker.touch()
+    rows = run_tasks("t", "1", tasks, _dies_unless_allowed, out, workers=2, log=logs.append)
+    assert "study t: 3 tasks, 2 cached, 1 to run" in logs
+    assert [r["y"] for r in rows] == [10, 20, 30] and all(r["ok"] for r in rows)
