@@ -178,3 +178,32 @@ def test_a_killed_control_loop_host_leaves_zero_current_within_20_ms(
     assert board["watchdog"] >= 1, board
     print(f"board watchdog: zero current {board['watchdog_gap_max_ms']} ms after the last command")
     assert 0 < board["watchdog_gap_max_ms"] <= 20.0, board
+
+
+def test_a_stalled_graph_and_a_stalled_teardown_still_end_with_a_summary(
+    ros_env, traj_dir, tmp_path
+):
+    """The graph goes quiet (no hop event ever reaches the bringup) and the bringup's own
+    teardown would never return: it ends on its stall watch, writes its summary before it
+    leaves the middleware, and exits within its teardown limit with the run's code."""
+    from hopper_bringup.bringup import TEARDOWN_LIMIT
+
+    env = with_fault(ros_env, "publish_refused:hop_events:1,teardown_stall:hopper_bringup")
+    t0 = time.monotonic()
+    s = bringup(
+        env,
+        traj_dir,
+        tmp_path,
+        "--mode",
+        "realtime",
+        "--hops",
+        "5",
+        "--stall-timeout",
+        "6",
+        timeout=120,
+    )
+    took = time.monotonic() - t0
+    assert s["_returncode"] == 1 and not s["ok"] and s["stalled"], s["_stderr"][-2000:]
+    assert "no hop event for 6 s while every process runs" in s["_stderr"]
+    assert "leaving the middleware stalled" in s["_stderr"]
+    assert took < 6 + TEARDOWN_LIMIT + 40, took  # start-up, the watch, the bounded teardown

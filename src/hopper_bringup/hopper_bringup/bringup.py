@@ -161,6 +161,12 @@ def parse_args(argv=None):
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall-clock limit [s]")
     ap.add_argument(
+        "--stall-timeout",
+        type=float,
+        default=60.0,
+        help="end the run when no hop event came for this long [s] (wall clock)",
+    )
+    ap.add_argument(
         "--apex-tolerance", type=float, default=0.01, help="target held: every apex within [m]"
     )
     return ap.parse_args(argv)
@@ -277,8 +283,55 @@ def main(argv=None) -> int:
     finally:
         wall = time.monotonic() - t0
         codes = sup.stop()
+    # The summary is written before this process leaves the middleware: a teardown that
+    # stalls there (seen once: Fast DDS 3.2 deadlocked in a DataWriter's destruction) can
+    # then cost only the exit, bounded by end_process().
+    summary = summarize(a, o, w, sup, ok, wall, codes, interrupted, t_run)
+    print_summary(summary)
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(summary, indent=1, default=_json_default))
+    if interrupted:  # the shell's convention: 128 + the signal's number
+        code = 128 + signal.Signals[interrupted[0]].value
+    else:
+        code = 0 if summary["ok"] else 1
+    end_process(node, code)
+    return code
+
+
+TEARDOWN_LIMIT = 10.0  # [s] for the bringup's node and context to leave the middleware
+
+
+def end_process(node, code: int, limit: float = TEARDOWN_LIMIT) -> None:
+    """Leave the middleware within ``limit`` [s], or end the process with ``code`` without it
+    (everything that matters is written and the graph's processes have ended). The teardown
+    runs in a thread the main thread waits for; faulthandler (a C thread, free of the
+    interpreter's lock) is the backstop should the stall hold that lock: it prints every stack
+    and exits with 1 two seconds later."""
+    import faulthandler
+    import threading
+
+    def teardown():
         node.destroy_node()
         rclpy.try_shutdown()
+
+    faulthandler.dump_traceback_later(limit + 2.0, exit=True)
+    t = threading.Thread(target=teardown, name="teardown", daemon=True)
+    t.start()
+    t.join(limit)
+    if t.is_alive():
+        print(
+            f"bringup: leaving the middleware stalled for {limit:.0f} s: exiting without it "
+            f"(the summary is written; exit {code})",
+            file=sys.stderr,
+            flush=True,
+        )
+        sys.stdout.flush()
+        os._exit(code)
+    faulthandler.cancel_dump_traceback_later()
+
+
+def summarize(a, o, w: Watcher, sup: Supervisor, ok, wall, codes, interrupted, t_run) -> dict:
     print(sup.recorder_output, end="")
     if o.truth_log is not None and o.truth_log.exists():  # the emulator's true apexes
         for line in o.truth_log.read_text().splitlines():
@@ -292,7 +345,7 @@ def main(argv=None) -> int:
     sup.cpu_share["bringup"] = round(
         (usage.ru_utime + usage.ru_stime) / (time.monotonic() - t_run), 3
     )
-    summary = {
+    return {
         "hops": w.eval.hops(),
         "board": board,
         "estimator": w.eval.estimator_accuracy(),
@@ -313,15 +366,9 @@ def main(argv=None) -> int:
         "forced_exits": sup.forced(),
         "cpu_share": sup.cpu_share,
         "interrupted": interrupted[0] if interrupted else None,
+        "stalled": w.stalled,
         "ok": ok and not sup.failed() and not interrupted,
     }
-    print_summary(summary)
-    if a.json:
-        a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps(summary, indent=1, default=_json_default))
-    if interrupted:  # the shell's convention: 128 + the signal's number
-        return 128 + signal.Signals[interrupted[0]].value
-    return 0 if summary["ok"] else 1
 
 
 def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()) -> bool:
@@ -346,8 +393,17 @@ def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()
             for name, why in w.loop_deaths().items():
                 print(f"bringup: {name}: {why}", file=sys.stderr)
             return False
-        if time.monotonic() - t0 > a.timeout:
+        now = time.monotonic()
+        if now - t0 > a.timeout:
             print(f"bringup: timeout after {a.timeout} s ({w.apexes} apexes)", file=sys.stderr)
+            return False
+        if now - max(t0, w.last_event_wall) > a.stall_timeout:
+            w.stalled = True
+            print(
+                f"bringup: no hop event for {a.stall_timeout:.0f} s while every process runs "
+                f"({w.apexes} apexes): the graph, or this process's middleware, is stuck",
+                file=sys.stderr,
+            )
             return False
     for _ in range(5):  # let the last Poincare report arrive
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -5,6 +5,8 @@ agreement) also the two 1 kHz streams ground_truth and hop_state (best effort)."
 
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 
 from hopper_msgs.msg import HopEvent, HopState, PoincareReport
@@ -20,6 +22,8 @@ class Watcher:
         self.eval = evaluation
         self.report: dict | None = None
         self.diagnostics: dict[str, dict] = {}  # newest status per name (1 Hz from each node)
+        self.last_event_wall = 0.0  # [s] monotonic time of the newest hop event received
+        self.stalled = False  # the run ended because no hop event came (bringup)
         node.create_subscription(HopEvent, "hop_events", self.on_event, qos_events())
         node.create_subscription(HopEvent, "ground_truth/events", self.on_true_event, qos_events())
         node.create_subscription(PoincareReport, "poincare", self.on_report, qos_latched())
@@ -52,6 +56,7 @@ class Watcher:
         self.eval.estimate(stamp_to_float(m.header.stamp), m.domain)
 
     def on_event(self, m: HopEvent):
+        self.last_event_wall = time.monotonic()
         s = m.state
         kind = EVENT_KINDS.get(m.event, "unknown")
         t = stamp_to_float(m.header.stamp)

@@ -7,6 +7,10 @@ at start-up, and ``HOPPER_TEST_FAULT`` says what to break.
   publish_refused:TOPIC:N     every N-th publish on TOPIC (a name ending so) raises the
                               middleware's RCLError "cannot publish data" (a recorder behind
                               under load)
+  teardown_stall:NODE         destroying the node named NODE never returns (the middleware
+                              deadlocked in a DataWriter's destruction)
+
+Several faults: separated by commas.
 """
 
 import os
@@ -49,13 +53,29 @@ def _publish_refused(topic: str, every: int):
     Publisher.publish = refusing_publish
 
 
-if _FAULT:
-    kind, _, arg = _FAULT.partition(":")
+def _teardown_stall(name: str):
+    from rclpy.node import Node
+
+    destroy = Node.destroy_node
+
+    def stalling_destroy(self):
+        if self.get_name() == name:
+            while True:
+                time.sleep(1.0)
+        return destroy(self)
+
+    Node.destroy_node = stalling_destroy
+
+
+for fault in filter(None, _FAULT.split(",")):
+    kind, _, arg = fault.partition(":")
     try:
         if kind == "chain_raises_after":
             _chain_raises_after(float(arg))
         elif kind == "publish_refused":
             name, _, n = arg.rpartition(":")
             _publish_refused(name, int(n))
+        elif kind == "teardown_stall":
+            _teardown_stall(arg)
     except ImportError:  # a process without the suite's packages (ruff, colcon): no fault
         pass
