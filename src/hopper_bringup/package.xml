@@ -21,6 +21,11 @@
   <exec_depend>hopper_planning</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
 
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip only (no rosdep key): foxglove-sdk, mcap (requirements.lock) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

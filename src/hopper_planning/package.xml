@@ -13,8 +13,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-casadi-pip</exec_depend>
+  <exec_depend>casadi-pip</exec_depend>
 
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip only (no rosdep key): dask, distributed (requirements.lock) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

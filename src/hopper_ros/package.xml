@@ -15,6 +15,7 @@
   <exec_depend>hopper_msgs</exec_depend>
   <exec_depend>hopper_description</exec_depend>
 
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>
