@@ -127,7 +127,7 @@ def test_every_third_party_import_is_declared_in_package_xml(name):
     pip_only = {s.strip() for s in comment.group(1).split(",")} if comment else set()
     lock = (ROOT / "requirements.lock").read_text().lower()
     ros = ros_packages()
-    for folder, deps, kind in ((name, exec_deps, "exec_depend"), ("test", test_deps, "test")):
+    for folder, deps in ((name, exec_deps), ("test", test_deps)):
         missing = []
         for imp in sorted(third_party_imports(ROOT / "src" / name / folder)):
             if imp in ros:
