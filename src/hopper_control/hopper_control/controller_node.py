@@ -65,9 +65,10 @@ class ControllerNode(Node):
             self,
             "trajectory_dir",
             str(default_trajectory_dir()),
-            "trajectory files (a relative path is taken from the working directory)",
+            "trajectory files (a relative path is taken from the working directory; '': "
+            "$ROS_HOME/hopper/trajectories)",
         )
-        self.dir = str(Path(self.dir).expanduser().resolve())
+        self.dir = str(Path(self.dir or default_trajectory_dir()).expanduser().resolve())
         self.clearance = declare(
             self, "clearance", 0.3, "target foot clearance [m]", (0.05, 0.6), read_only=False
         )

@@ -1,0 +1,101 @@
+# Generated from hopper_bringup.graph by `python -m hopper_bringup.launch_files`: change
+# the graph, not this file (a test checks that the two agree).
+"""The hopper graph in lockstep: the simulator, the phase estimator, the playback controller and
+the Poincaré monitor, each its own process (the bringup's default graph).
+
+    ros2 launch hopper_bringup hopper.launch.py [model:=single] [clearance:=0.25]
+        [namespace:=robot1]
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration as Var
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "model",
+                default_value="double",
+                description="the robot's parameter set: double | single",
+            ),
+            DeclareLaunchArgument(
+                "clearance",
+                default_value="0.3",
+                description="target foot clearance [m] (its trajectory file must exist)",
+            ),
+            DeclareLaunchArgument(
+                "trajectory_dir",
+                default_value="",
+                description="trajectory files ('': $ROS_HOME/hopper/trajectories)",
+            ),
+            DeclareLaunchArgument(
+                "namespace",
+                default_value="",
+                description="the graph's namespace (its nodes, topics and clock)",
+            ),
+            Node(
+                package="hopper_sim",
+                executable="sim_node",
+                name="hopper_sim",
+                namespace=Var("namespace"),
+                parameters=[
+                    {
+                        "model": ParameterValue(Var("model"), value_type=str),
+                        "mode": "lockstep",
+                        "initial_clearance": Var("clearance"),
+                        "sensor_set": "full",
+                        "seed": 0,
+                        "perturb_every": 0,
+                        "control_period": 0.001,
+                        "actuation_delay_periods": 0,
+                        "rt_priority": 0,
+                        "min_subscribers": 1,
+                        "min_truth_subscribers": 0,
+                    }
+                ],
+                remappings=[("/clock", "clock")],
+                output="screen",
+            ),
+            Node(
+                package="hopper_control",
+                executable="estimator_node",
+                namespace=Var("namespace"),
+                parameters=[{"use_sim_time": True, "control_period": 0.001}],
+                remappings=[("/clock", "clock")],
+                output="screen",
+            ),
+            Node(
+                package="hopper_control",
+                executable="controller_node",
+                namespace=Var("namespace"),
+                parameters=[
+                    {
+                        "trajectory_dir": ParameterValue(Var("trajectory_dir"), value_type=str),
+                        "clearance": Var("clearance"),
+                        "use_sim_time": True,
+                        "control_period": 0.001,
+                    }
+                ],
+                remappings=[("/clock", "clock")],
+                output="screen",
+            ),
+            Node(
+                package="hopper_control",
+                executable="monitor_node",
+                namespace=Var("namespace"),
+                parameters=[
+                    {
+                        "target_clearance": Var("clearance"),
+                        "use_sim_time": True,
+                        "control_period": 0.001,
+                    }
+                ],
+                remappings=[("/clock", "clock")],
+                output="screen",
+            ),
+        ]
+    )
