@@ -6,8 +6,11 @@ the actuation delay), and its apex return map.
 The map's state is the apex section of the robot plus the time since the last detected
 touchdown at the apex: with force in flight (the single-spring robot) the flight part of the
 next hop depends on it, so a map that restarts that time at each apex would describe another
-controller. Its eigenvalues are checked by :func:`error_ratios`, a direct multi-hop run from a
-perturbed apex against the unperturbed one.
+controller. The map is linearized at the sampled loop's own fixed point
+(:func:`loop_fixed_point`, shooting on the map from the optimal apex: the zero-order hold and
+the detected touchdown move the loop's apex off the optimizer's by a fraction of a
+millimetre), and its dominant eigenvalue is checked by :func:`error_ratios`, a direct
+multi-hop run kicked from that fixed point.
 """
 
 from __future__ import annotations
@@ -149,6 +152,10 @@ class LoopReturnMap:
     apex_error: float  # [m] of the first apex from the optimal one, unperturbed
     size: float = 0.0  # kicks of the fit, in steps EPS
     misfit: float = 0.0  # RMS residual of the affine fit over the response
+    # Where the map was linearized: the section's offset from the optimal apex (0: there),
+    # and how far one hop from there lands from it, in steps EPS (max over the section).
+    start: np.ndarray | None = None
+    start_residual: float = float("nan")
 
     @property
     def max_modulus(self) -> float:
@@ -167,8 +174,10 @@ def loop_return_map(
     sizes=(10.0, 3.0, 1.0),
     seed=0,
     linear=0.1,
+    start=None,
 ) -> LoopReturnMap:
-    """Jacobian of the loop's apex-to-apex map at the optimal apex: the affine fit of one hop
+    """Jacobian of the loop's apex-to-apex map at the optimal apex (or at the section offset
+    ``start`` from it, e.g. the loop's fixed point): the affine fit of one hop
     from ``8 n`` apexes kicked at random within ``size`` steps :data:`EPS` of it (1 mm,
     10 mm/s, 1 ms at 10).
 
@@ -178,9 +187,9 @@ def loop_return_map(
     kicks leave the linear range where the mover nears a stop (the single-spring hop passes
     within millimetres of it). So the sizes are tried largest first, and the first whose fit
     explains the responses within ``linear`` (residual over response, RMS) is taken."""
-    base = NodeLoop(model, traj, kp, kd, delay)
     names = (*section_names(traj.apex_state), TAU)
     n = len(names)
+    base = loop_at(model, traj, names, start, kp, kd, delay)
     first = copy.deepcopy(base).next_apex()
     best = None
     for size in sizes:
@@ -207,6 +216,62 @@ def loop_return_map(
         if misfit <= linear:
             break
     best.apex_error = float(model.foot_height(first.x[:3]) - traj.clearance)
+    s0 = optimal_section(traj, names) + (0.0 if start is None else np.asarray(start, float))
+    best.start = s0 - optimal_section(traj, names)
+    eps = np.array([EPS[name] for name in names])
+    best.start_residual = float(np.max(np.abs(_section(model, names, first) - s0) / eps))
+    return best
+
+
+def optimal_section(traj: TrajectoryFile, names) -> np.ndarray:
+    """The optimal apex's section (the time since touchdown its own)."""
+    return np.array(
+        [traj.tau_apex if n == TAU else traj.apex_state[STATE_NAMES.index(n)] for n in names]
+    )
+
+
+def loop_at(model, traj, names, start, kp=0.0, kd=0.0, delay=0) -> NodeLoop:
+    """The loop started at the section offset ``start`` from the optimal apex (None: there)."""
+    loop = NodeLoop(model, traj, kp, kd, delay)
+    if start is not None:
+        loop.kick(*_kick_of(model, names, np.asarray(start, float)))
+    return loop
+
+
+def loop_fixed_point(
+    model: HopperModel,
+    traj: TrajectoryFile,
+    rm: LoopReturnMap,
+    kp=0.0,
+    kd=0.0,
+    delay=0,
+    iterations: int = 6,
+    tol: float = 0.5,
+) -> tuple[np.ndarray, float]:
+    """The sampled loop's fixed point on its apex section, by shooting: Newton steps on
+    ``P(s) - s`` from the optimal apex with the map's Jacobian ``rm`` (least squares: a
+    neutral direction, eigenvalue 1, is left where it is). Returns the section offset from
+    the optimal apex and the residual of one hop from there, in steps EPS (max over the
+    section); stops below ``tol`` steps (the loop's sampling roughness is a few tenths)."""
+    names = rm.names
+    eps = np.array([EPS[n] for n in names])
+    s_opt = optimal_section(traj, names)
+    A = (rm.jacobian - np.eye(len(names))) * eps[None, :] / eps[:, None]  # in steps EPS
+    d = np.zeros(len(names))
+    best = (d.copy(), np.inf)
+    for _ in range(iterations):
+        try:
+            r = (_section(model, names, loop_at(model, traj, names, d, kp, kd, delay).next_apex())
+                 - (s_opt + d)) / eps  # fmt: skip
+        except RuntimeError:
+            break
+        size = float(np.max(np.abs(r)))
+        if size < best[1]:
+            best = (d.copy(), size)
+        if size < tol:
+            break
+        step, *_ = np.linalg.lstsq(A, -r, rcond=1e-3)
+        d = d + step * eps
     return best
 
 
@@ -220,49 +285,57 @@ def error_ratios(
     size: float | None = None,
     hops: int = 6,
     floor: float = 0.2,
-    cap: float = 5.0,
+    cap: float = 20.0,
+    min_hops: int = 3,
+    agree: float = 0.05,
 ) -> dict:
-    """Direct multi-hop check of the dominant eigenvalue: the loop started from the optimal
-    apex kicked along the dominant eigenvector (``size`` map steps :data:`EPS` in its
-    largest component; default the map's fit size), run against the unkicked loop for
-    ``hops`` hops. The kick's mode is read from each apex's section error through the left
+    """Direct multi-hop check of the dominant eigenvalue: the loop started at the point the
+    map was linearized at (``rm.start``: its fixed point) kicked along the dominant
+    eigenvector (``size`` map steps :data:`EPS` in its largest component; default the map's
+    fit size) one way and the other, for ``hops`` hops: half the difference of the two runs'
+    sections cancels what the loop does unkicked (its sampling roughness) and the even
+    orders of its nonlinearity. The kick's mode is read from it through the left
     eigenvector (the other modes drop out); the ratios of its successive values are the
-    eigenvalue's modulus, hop by hop, as long as the run stays linear.
+    eigenvalue's modulus, hop by hop, while the run stays linear.
 
-    Returns the apex body height errors [m] and the mode's ratios hop by hop; the first
-    hop's ratio (the check of the fitted eigenvalue: before the sampling roughness, about
-    0.05-0.2 mm per hop, or the growth of an unstable mode dominates), and the median over
-    the hops whose mode stays between ``floor`` and ``cap`` times the kick."""
+    Returns the apex body height differences (half) [m], the mode's ratios hop by hop, the first
+    hop's ratio, and the growth over the first hops whose mode stays between ``floor`` and
+    ``cap`` times the kick: ``growth`` = (|mode_K| / |mode_0|)^(1/K) over those K hops, the
+    check of the eigenvalue when K >= ``min_hops`` (``checked``), and whether it agrees with
+    the fitted modulus within ``agree`` (relative)."""
     lam, V = np.linalg.eig(rm.jacobian)
     k = int(np.argmax(np.abs(lam)))
     W = np.linalg.inv(V)  # rows: left eigenvectors
     scale = np.array([EPS[n] for n in rm.names])
     v = V[:, k].real
     v = v * (size or rm.size) / np.abs(v / scale).max()
-    nominal, kicked = NodeLoop(model, traj, kp, kd, delay), NodeLoop(model, traj, kp, kd, delay)
-    kicked.kick(*_kick_of(model, rm.names, v))
+    start = np.zeros(len(rm.names)) if rm.start is None else np.asarray(rm.start, float)
+    minus = loop_at(model, traj, rm.names, start - v, kp, kd, delay)
+    plus = loop_at(model, traj, rm.names, start + v, kp, kd, delay)
     modes, heights = [complex(W[k] @ v)], []
     for _ in range(hops):
         try:
-            a, b = nominal.next_apex(), kicked.next_apex()
+            a, b = minus.next_apex(), plus.next_apex()
         except RuntimeError:
             break
-        e = _section(model, rm.names, b) - _section(model, rm.names, a)
+        e = 0.5 * (_section(model, rm.names, b) - _section(model, rm.names, a))
         heights.append(float(e[0]))
         modes.append(complex(W[k] @ e))
     ratios = [abs(modes[i + 1] / modes[i]) for i in range(len(modes) - 1)]
     m0 = abs(modes[0])
-    used = [
-        r
-        for i, r in enumerate(ratios)
-        if floor * m0 <= abs(modes[i]) <= cap * m0 and floor * m0 <= abs(modes[i + 1]) <= cap * m0
-    ]
+    linear = 0  # hops from the start while the mode stays in the linear range
+    while linear < len(ratios) and floor * m0 <= abs(modes[linear + 1]) <= cap * m0:
+        linear += 1
+    growth = (abs(modes[linear]) / m0) ** (1.0 / linear) if linear else float("nan")
+    checked = linear >= min_hops
     return {
         "apex_height_errors_m": heights,
         "ratios": ratios,
         "first_hop_ratio": ratios[0] if ratios else float("nan"),
-        "median_ratio": float(np.median(used)) if used else float("nan"),
-        "hops_used": len(used),
+        "growth": growth,
+        "hops_used": linear,
+        "checked": checked,
+        "agrees": bool(checked and abs(growth - rm.max_modulus) <= agree * rm.max_modulus),
     }
 
 

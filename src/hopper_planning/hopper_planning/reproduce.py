@@ -163,9 +163,19 @@ def run(
             if h not in trajectories.get(mname, {}):
                 continue
             model, tf = models[mname], trajectories[mname][h]
-            rm = closed_loop.loop_return_map(model, tf, **gains)
+            # Linearized at the sampled loop's own fixed point, found by shooting from the
+            # optimal apex with the map there (the loop leaves that apex by a fraction of a mm).
+            at_optimum = closed_loop.loop_return_map(model, tf, **gains)
+            start, residual = closed_loop.loop_fixed_point(model, tf, at_optimum, **gains)
+            rm = closed_loop.loop_return_map(model, tf, **gains, start=start)
             check = closed_loop.error_ratios(model, tf, rm, **gains)
             eig.setdefault(case, {})[f"{h:.1f}"] = {
+                "fixed_point": {
+                    "offset": dict(zip(rm.names, start.tolist(), strict=True)),
+                    "residual_steps": residual,
+                    "optimum_residual_steps": at_optimum.start_residual,
+                    "max_modulus_at_optimum": at_optimum.max_modulus,
+                },
                 "section": list(rm.names),
                 "eigenvalues_real": rm.eigenvalues.real.tolist(),
                 "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
@@ -177,9 +187,10 @@ def run(
                 "gains": gains,
             }
             log(
-                f"  {case} {h:.1f} m: max |lambda| = {rm.max_modulus:.3f}, multi-hop "
-                f"{check['first_hop_ratio']:.3f} (first hop), {check['median_ratio']:.3f} "
-                f"(median of {check['hops_used']})"
+                f"  {case} {h:.1f} m: max |lambda| = {rm.max_modulus:.3f} at the loop's fixed "
+                f"point ({at_optimum.max_modulus:.3f} at the optimum), multi-hop "
+                f"{check['first_hop_ratio']:.3f} (first hop), {check['growth']:.3f} (growth "
+                f"over {check['hops_used']}: {verdict(check)})"
                 + (f" (paper {PAPER_EIG[case]})" if h == 0.3 else "")
             )
     results["eigenvalues"] = eig
@@ -192,6 +203,13 @@ def run(
         f"({results['timing']['total_s']:.1f} s)"
     )
     return results
+
+
+def verdict(check: dict) -> str:
+    """The multi-hop check in words."""
+    if not check["checked"]:
+        return "fewer than 3 hops in the linear range: not checked"
+    return "agrees within 5 %" if check["agrees"] else "differs by more than 5 %"
 
 
 def figures(out: Path, models, hops):
@@ -338,14 +356,18 @@ def report_md(r: dict) -> str:
             "The map is that of the 1 kHz loop: the estimator's detected touchdown resets the",
             "playback time, the flight pull, the zero-order hold. Its state is the apex section",
             "and the time since the detected touchdown at the apex (with force in flight, the",
-            "single-spring hop's next flight depends on it). `multi-hop` is the direct check: the",
-            "loop kicked along the dominant eigenvector against the unkicked loop, the ratio of",
-            "the mode's successive apex errors at the first hop and, over the hops that stay",
-            "above the loop's roughness and inside its linear range, their median (n hops).",
+            "single-spring hop's next flight depends on it). The map is linearized at the sampled",
+            "loop's own fixed point, found by shooting on the map from the optimal apex (the zero-",
+            "order hold and the detected touchdown move it off the optimizer's apex; `at opt.` is",
+            "the value there). `multi-hop` is the direct check: the loop kicked from the fixed",
+            "point along the dominant eigenvector one way and the other, the ratio of the mode's",
+            "successive values at the first hop, and its growth per hop over the first n hops that",
+            "stay in the linear range (between 0.2 and 20 times the kick); it checks the",
+            "eigenvalue when n >= 3, and agrees when within 5 %.",
             "",
-            "| case | H_f [m] | max abs(lambda) | multi-hop: first | median (n) | paper | "
-            "eigenvalues | fit kicks |",
-            "|---|---|---|---|---|---|---|---|",
+            "| case | H_f [m] | max abs(lambda) | at opt. | multi-hop: first | growth (n) | "
+            "check | paper | eigenvalues | fit kicks |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for case, per in r["eigenvalues"].items():
             for h, e in per.items():
@@ -355,11 +377,12 @@ def report_md(r: dict) -> str:
                     if abs(complex(a, b)) > 0.01
                 )
                 paper = e["paper_max_modulus"] if e["paper_max_modulus"] is not None else ""
-                mh = e["multi_hop"]
+                mh, fp = e["multi_hop"], e["fixed_point"]
+                check = ("agrees" if mh["agrees"] else "differs") if mh["checked"] else "-"
                 lines.append(
                     f"| {case} | {h} | {e['max_modulus']:.3f} | "
-                    f"{mh['first_hop_ratio']:.3f} | {mh['median_ratio']:.3f} "
-                    f"({mh['hops_used']}) | {paper} | {ev} | "
+                    f"{fp['max_modulus_at_optimum']:.3f} | {mh['first_hop_ratio']:.3f} | "
+                    f"{mh['growth']:.3f} ({mh['hops_used']}) | {check} | {paper} | {ev} | "
                     f"x{e['fit_size']:g} (misfit {100 * e['fit_misfit']:.0f} %) |"
                 )
         lines += [

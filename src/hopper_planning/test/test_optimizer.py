@@ -73,9 +73,10 @@ def files(hops, models, tmp_path_factory):
 
 def test_return_maps_of_the_1khz_loop_at_0_3_m(files, models):
     """The paper's verdicts for the loop the nodes run (time reset at the detected touchdown,
-    flight pull, zero-order hold): single open loop unstable, PD on y stable, double stable
-    open loop; each eigenvalue confirmed within 0.1 (0.2 relative for the unstable one) by
-    the first hop of a run kicked along its eigenvector."""
+    flight pull, zero-order hold), linearized at the loop's own fixed point: single open loop
+    unstable, PD on y stable, double stable open loop; each eigenvalue confirmed within 0.1
+    (0.2 relative for the unstable one) by the first hop of a run kicked along its
+    eigenvector."""
     cases = {
         "single_open": ("single", {}),
         "single_pd": ("single", PD_GAINS),
@@ -83,7 +84,11 @@ def test_return_maps_of_the_1khz_loop_at_0_3_m(files, models):
     }
     lam = {}
     for case, (m, gains) in cases.items():
-        rm = closed_loop.loop_return_map(models[m], files[m], **gains)
+        at_optimum = closed_loop.loop_return_map(models[m], files[m], **gains)
+        start, residual = closed_loop.loop_fixed_point(models[m], files[m], at_optimum, **gains)
+        rm = closed_loop.loop_return_map(models[m], files[m], **gains, start=start)
+        # One hop from the fixed point lands nearer it than from the optimal apex.
+        assert residual <= at_optimum.start_residual and residual < 1.5, (case, residual)
         check = closed_loop.error_ratios(models[m], files[m], rm, **gains, hops=2)
         lam[case] = rm.max_modulus
         tol = 0.2 * rm.max_modulus if rm.max_modulus > 1 else 0.1
@@ -93,9 +98,12 @@ def test_return_maps_of_the_1khz_loop_at_0_3_m(files, models):
 
 
 def test_double_open_loop_decays_as_its_eigenvalue_over_six_hops(files, models):
-    rm = closed_loop.loop_return_map(models["double"], files["double"])
-    check = closed_loop.error_ratios(models["double"], files["double"], rm, size=30.0)
-    assert check["hops_used"] >= 4 and abs(check["median_ratio"] - rm.max_modulus) < 0.1, check
+    """Kicked 3 mm, the double-spring loop's mode decays per hop as its eigenvalue at that
+    amplitude (the map's slope grows with the amplitude: a few hundredths from 0.3 to 3 mm);
+    over three hops and more the growth agrees within 5 %."""
+    rm = closed_loop.loop_return_map(models["double"], files["double"], sizes=(30.0,))
+    check = closed_loop.error_ratios(models["double"], files["double"], rm)
+    assert check["hops_used"] >= 4 and check["checked"] and check["agrees"], (rm, check)
 
 
 def test_the_robot_pays_for_the_flight_pull_and_the_least_pull_keeps_it_small(files, models):
