@@ -48,12 +48,14 @@ def test_a_dead_loop_thread_ends_its_process_safe_and_named(
     args = ["--mode", "realtime", "--hops", "30"]
     if backend:
         args += hardware_backend()
-    env = with_fault(ros_env, "chain_raises_after:2.0")
+    # Late enough for the graph's discovery (a status sent before the bringup's subscription
+    # is matched reaches no one; stderr and the exit code still say it).
+    env = with_fault(ros_env, "chain_raises_after:6.0")
     s = bringup(env, traj_dir, tmp_path, *args, timeout=120)
     assert s["_returncode"] == 1 and not s["ok"]
     assert s["exit_codes"]["robot"] == LOOP_DIED, s["exit_codes"]
     # Within seconds of the death, not at the bringup's timeout (100 s here).
-    assert s["wall_s"] < 20.0, s["wall_s"]
+    assert s["wall_s"] < 25.0, s["wall_s"]
     why = f"thread '{thread}' died: RuntimeError: injected fault"
     assert why in s["_stderr"] and "robot left safe" in s["_stderr"]
     assert f"bringup: node(s) exited early: {{'robot': '{LOOP_DIED} (a loop" in s["_stderr"]
@@ -66,7 +68,7 @@ def test_a_dead_loop_thread_ends_its_process_safe_and_named(
 
 def test_a_refused_publish_is_counted_and_the_loop_goes_on(ros_env, traj_dir, tmp_path):
     env = with_fault(ros_env, "publish_refused:joint_states:3")
-    s = bringup(env, traj_dir, tmp_path, "--mode", "realtime", "--hops", "8", timeout=120)
+    s = bringup(env, traj_dir, tmp_path, "--mode", "realtime", "--hops", "12", timeout=120)
     assert_ok(s)
     assert s["target"]["held"], s["target"]
     d = s["diagnostics"]["hopper_sim: simulator"]

@@ -388,7 +388,9 @@ def run(a, node, w: Watcher, sup: Supervisor, switches: dict, t0: float, stop=()
                 print(f"bringup: hop {h}: target clearance -> {c} m ({r1 and r2})")
         dead = sup.dead()
         if dead:
-            rclpy.spin_once(node, timeout_sec=0.2)  # a dying loop's ERROR status, if on its way
+            t_end = time.monotonic() + 0.5  # a dying loop's ERROR status, if on its way
+            while time.monotonic() < t_end:
+                rclpy.spin_once(node, timeout_sec=0.05)
             print(f"bringup: node(s) exited early: {describe_exits(dead)}", file=sys.stderr)
             for name, why in w.loop_deaths().items():
                 print(f"bringup: {name}: {why}", file=sys.stderr)

@@ -24,6 +24,7 @@ class Watcher:
         self.diagnostics: dict[str, dict] = {}  # newest status per name (1 Hz from each node)
         self.last_event_wall = 0.0  # [s] monotonic time of the newest hop event received
         self.stalled = False  # the run ended because no hop event came (bringup)
+        self._deaths: dict[str, str] = {}  # status name -> a dead loop thread's reason
         node.create_subscription(HopEvent, "hop_events", self.on_event, qos_events())
         node.create_subscription(HopEvent, "ground_truth/events", self.on_true_event, qos_events())
         node.create_subscription(PoincareReport, "poincare", self.on_report, qos_latched())
@@ -33,13 +34,9 @@ class Watcher:
             node.create_subscription(HopState, "hop_state", self.on_est, qos_best_effort(100))
 
     def loop_deaths(self) -> dict[str, str]:
-        """Status name -> why, for each status that reports a dead loop thread (ERROR, with
-        its ``thread`` and ``error``)."""
-        return {
-            name: d["message"]
-            for name, d in self.diagnostics.items()
-            if d["level"] == 2 and "thread" in d["values"]
-        }
+        """Status name -> why, for each status that reported a dead loop thread (ERROR, with
+        its ``thread`` and ``error``), kept whatever came after it."""
+        return dict(self._deaths)
 
     @property
     def apexes(self) -> int:
@@ -88,8 +85,7 @@ class Watcher:
     def on_diagnostics(self, m: DiagnosticArray):
         for st in m.status:
             level = st.level[0] if isinstance(st.level, bytes) else int(st.level)
-            self.diagnostics[st.name] = {
-                "level": level,
-                "message": st.message,
-                "values": {kv.key: kv.value for kv in st.values},
-            }
+            values = {kv.key: kv.value for kv in st.values}
+            self.diagnostics[st.name] = {"level": level, "message": st.message, "values": values}
+            if level == 2 and "thread" in values:
+                self._deaths.setdefault(st.name, st.message)

@@ -445,6 +445,8 @@ class BridgeNode(LifecycleNode):
             st.level, st.message = DiagnosticStatus.OK, "ok"
         values = {**c, "link_ok": link_ok, "active": active, "board_enabled": board_enabled}
         values.update(self.publish_guard.values())
+        if self.died is not None:
+            values.update(thread=self.died.thread, error=self.died.error)
         values["authentication"] = "HMAC-SHA256-128" if authenticated else "OFF (insecure)"
         values.update(self.rt_status)
         if self.chain is not None:

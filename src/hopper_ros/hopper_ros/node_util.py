@@ -222,6 +222,10 @@ def loop_died(node, death, safe_stop, pub_diag=None, what: str = "loop") -> None
         values = {"thread": death.thread, "error": death.error, "exit_code": LOOP_DIED}
         try:
             publish_status(node, pub_diag, what, DiagnosticStatus.ERROR, str(death), values)
+            # Delivered before the process ends (the subscribers are reliable).
+            from rclpy.duration import Duration
+
+            pub_diag.wait_for_all_acked(Duration(seconds=0.5))
         except Exception:  # publishing may be what failed: stderr and the exit code say it
             pass
     _STOP.append(1)

@@ -343,6 +343,7 @@ class SimulatorNode(Node):
             values["loop"] = "chained" if self.chain is not None else "topics"
             if self.loop.died is not None:
                 level, msg = DiagnosticStatus.ERROR, str(self.loop.died)
+                values.update(thread=self.loop.died.thread, error=self.loop.died.error)
         # Stamped in the simulator's time (in lockstep /clock's, like every other stamp).
         stamp = time_msg(self.epoch + self.core.t)
         publish_status(self, self.pub_diag, "simulator", level, msg, values, stamp)
