@@ -45,6 +45,7 @@ from hopper_ros.node_util import (
     qos_stream,
     refuse,
     run_node,
+    steady_timer,
 )
 from hopper_ros.ros_conversions import params_from_msg
 
@@ -115,7 +116,7 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
         if not chained:  # chained: the robot interface's watchdogs cover a loop that stops
-            self.create_timer(0.01, self.check_timeout)
+            steady_timer(self, 0.01, self.check_timeout)  # whatever the node's time is
         self.create_timer(1.0, self.publish_diagnostics)
 
     def load(self, clearance: float):

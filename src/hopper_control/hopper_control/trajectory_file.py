@@ -1,5 +1,5 @@
 """The trajectory file the playback controller loads (format documented in
-docs/trajectory_format.md): a NumPy ``.npz`` archive, version 1.
+docs/trajectory_format.md): a NumPy ``.npz`` archive, version 2.
 
 It holds the optimal hop's metadata (model, cycle, parameter hash, clearance, cost, solver
 statistics), the phases as solved, and the playback profile against time since touchdown on a
@@ -22,7 +22,22 @@ from hopper_description.parameters import HopperParams
 from .optimal_hop import OptimalHop, PhaseSolution
 
 FORMAT = "hopper_trajectory"
-VERSION = 1
+VERSION = 2  # 2: with content_hash
+
+
+def content_hash(members: dict) -> str:
+    """SHA-256 of every member but ``content_hash`` itself (name, type, shape and bytes, in
+    name order): an edited sample, a swapped array, a changed field all change it."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(members):
+        if name == "content_hash":
+            continue
+        a = np.asarray(members[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
 
 
 def default_trajectory_dir() -> Path:
@@ -83,8 +98,7 @@ def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step:
     hold = hop.hold_force(model)
     tau, u, y_ref, yd_ref, tau_apex = hop.playback_profile(model, step)
     ph = hop.phases
-    np.savez_compressed(
-        path,
+    members = dict(
         format=FORMAT,
         version=VERSION,
         model=hop.model_name,
@@ -109,6 +123,8 @@ def save_trajectory(path: str | Path, hop: OptimalHop, model: HopperModel, step:
         phase_x=np.concatenate([p.x for p in ph]),
         phase_u=np.concatenate([p.u for p in ph]),
     )
+    members = {k: np.asarray(v) for k, v in members.items()}
+    np.savez_compressed(path, content_hash=content_hash(members), **members)
 
 
 def load_trajectory(
@@ -116,11 +132,13 @@ def load_trajectory(
 ) -> TrajectoryFile:
     """Load a trajectory file; with ``params``, check that it was made for them (raise if
     ``strict``, else warn)."""
+    from hopper_description.bounded_io import UnsafeFileError, checked_npz
+
     path = Path(path)
-    try:
-        d = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as e:
-        raise TrajectoryFileError(f"{path}: not a readable trajectory file: {e}") from e
+    try:  # a regular file of at most 16 MiB, each member's shape read before it is
+        d = checked_npz(path)
+    except UnsafeFileError as e:
+        raise TrajectoryFileError(f"not a readable trajectory file: {e}") from None
     try:
         tf = _parse(path, d, params, strict)
     except TrajectoryFileError:
@@ -181,6 +199,11 @@ def _parse(path: Path, d, params: HopperParams | None, strict: bool) -> Trajecto
         raise TrajectoryFileError(f"{path}: not a {FORMAT} file")
     if int(d["version"]) != VERSION:
         raise TrajectoryFileError(f"{path}: version {int(d['version'])}, expected {VERSION}")
+    if str(d.get("content_hash", "")) != content_hash(d):
+        raise TrajectoryFileError(
+            f"{path}: content hash {str(d.get('content_hash', ''))[:12]!s} does not match its "
+            f"content ({content_hash(d)[:12]}): the file was changed after it was written"
+        )
     if params is not None and str(d["parameter_hash"]) != params.hash:
         msg = (
             f"{path}: made for parameters {d['parameter_hash']} ({d['model']}), "

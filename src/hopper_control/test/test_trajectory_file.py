@@ -6,6 +6,7 @@ import pytest
 from hopper_control.trajectory_file import (
     ParameterMismatchWarning,
     TrajectoryFileError,
+    content_hash,
     load_trajectory,
     save_trajectory,
 )
@@ -76,8 +77,9 @@ def test_bad_files(tmp_path):
     ],
 )  # fmt: skip
 def test_a_file_with_matching_hash_but_broken_arrays_is_refused(saved, tmp_path, change, match):
-    """The hash matching is not enough: a file whose arrays the controller cannot index (or
-    whose force the actuator cannot give) is refused at load, before it could play."""
+    """The hashes matching is not enough: a file whose arrays the controller cannot index (or
+    whose force the actuator cannot give) is refused at load, before it could play (even
+    with its content hash made anew, as a faulty writer would)."""
     path, _hop, model = saved
     d = dict(np.load(path, allow_pickle=False))
     for k, v in change.items():
@@ -96,7 +98,43 @@ def test_a_file_with_matching_hash_but_broken_arrays_is_refused(saved, tmp_path,
             d[k] = a
         else:
             d[k] = v
+    d["content_hash"] = content_hash(d)
     bad = tmp_path / "bad.npz"
     np.savez(bad, **d)
     with pytest.raises(TrajectoryFileError, match=match):
         load_trajectory(bad, model.params)
+
+
+def test_an_edited_force_sample_is_refused_by_the_content_hash(saved, tmp_path):
+    path, _hop, model = saved
+    d = dict(np.load(path, allow_pickle=False))
+    d["u"] = d["u"].copy()
+    d["u"][len(d["u"]) // 3] = 449.9  # within the peak force: only the hash can tell
+    edited = tmp_path / "edited.npz"
+    np.savez(edited, **d)
+    with pytest.raises(TrajectoryFileError, match=r"content hash .* does not match its content"):
+        load_trajectory(edited, model.params)
+    assert load_trajectory(path, model.params).u[len(d["u"]) // 3] != 449.9
+
+
+def test_hostile_files_are_refused_before_they_are_read(tmp_path):
+    """A FIFO (would block), a device (never ends), an oversized file, and a small archive
+    whose member decompresses to 400 MB: refused with the reason, nothing large read."""
+    import os
+
+    fifo = tmp_path / "fifo.npz"
+    os.mkfifo(fifo)
+    with pytest.raises(TrajectoryFileError, match="not a regular file"):
+        load_trajectory(fifo)
+    with pytest.raises(TrajectoryFileError, match="not a regular file"):
+        load_trajectory("/dev/zero")
+    big = tmp_path / "big.npz"
+    with open(big, "wb") as f:
+        f.truncate(17 << 20)
+    with pytest.raises(TrajectoryFileError, match="over the limit"):
+        load_trajectory(big)
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, u=np.zeros(50_000_000))
+    assert bomb.stat().st_size < 1 << 20
+    with pytest.raises(TrajectoryFileError, match=r"member 'u' of shape .* over the limit"):
+        load_trajectory(bomb)

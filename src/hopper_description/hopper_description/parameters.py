@@ -11,12 +11,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 MODELS = ("double", "single")
 
@@ -197,69 +194,52 @@ def params_from_dict(data: dict[str, Any], source: str = "dict") -> HopperParams
 
 def load_params(path: str | Path) -> HopperParams:
     """Load and validate a YAML parameter file: ``model`` and every table field, flat or in
-    the form of a ROS 2 parameter file (see :func:`robot_fields`)."""
+    the form of a ROS 2 parameter file (see :func:`robot_fields`). The file is read bounded
+    (:mod:`hopper_description.bounded_io`: a regular file of at most 1 MiB, YAML without
+    aliases, nested at most 32 deep, no key twice)."""
+    from .bounded_io import MAX_PARAMETER_FILE, UnsafeFileError, load_yaml, read_text_bounded
+
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as e:
-        raise ParameterError(f"{path}: cannot read parameter file: {e}") from e
-    except UnicodeDecodeError as e:
-        raise ParameterError(f"{path}: not a text file (not UTF-8 at byte {e.start})") from None
-    try:
-        data = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
-    except (yaml.YAMLError, ValueError) as e:  # ValueError: an integer of over 4300 digits
-        raise ParameterError(f"{path}: not valid YAML: {e}") from e
-    return params_from_dict(robot_fields(data), source=str(path))
+        text = read_text_bounded(path, MAX_PARAMETER_FILE, "parameter file")
+        data = load_yaml(text, str(path))
+    except UnsafeFileError as e:
+        raise ParameterError(str(e)) from None
+    return params_from_dict(robot_fields(data, str(path)), source=str(path))
 
 
-def robot_fields(data: Any) -> Any:
+# Parameters a ``/**`` entry of a robot file may hold besides the robot's fields: it applies
+# to every node, and these are every ROS node's own.
+ALL_NODES = ("use_sim_time",)
+
+
+def robot_fields(data: Any, source: str = "parameter file") -> Any:
     """The parameter mapping of a file in either form: flat (``model`` and the fields), or a
     ROS 2 parameter file (``<node or /**>: {ros__parameters: {...}}``, entries merged in file
-    order as ROS merges them; node parameters other than the robot's fields are left out)."""
+    order as ROS merges them). In an entry for every node (``/**``) an unknown key is refused
+    with its name; an entry for a named node may hold that node's other parameters (the node
+    refuses those it does not declare)."""
     if not (isinstance(data, dict) and data):
         return data
-    entries = list(data.values())
-    if not all(isinstance(v, dict) and "ros__parameters" in v for v in entries):
+    entries = list(data.items())
+    if not all(isinstance(v, dict) and "ros__parameters" in v for _k, v in entries):
         return data
     merged: dict[str, Any] = {}
-    for v in entries:
+    for key, v in entries:
         params = v["ros__parameters"]
         if not isinstance(params, dict):
             raise ParameterError(f"ros__parameters must be a mapping, got {type(params).__name__}")
+        if key == "/**":
+            unknown = sorted(
+                str(k) for k in params if k not in SPEC and k != "model" and k not in ALL_NODES
+            )
+            if unknown:
+                raise ParameterError(
+                    f"{source}: unknown parameter(s) {unknown} under /**; known: model, "
+                    f"{', '.join(NAMES)}, {', '.join(ALL_NODES)}"
+                )
         merged.update(params)
     return {k: v for k, v in merged.items() if k in SPEC or k == "model"}
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """YAML as a parameter file needs it: a key given twice is an error (not "the last
-    wins"), and numbers are read as YAML 1.2 reads them (``7e3`` is 7000.0, not a string)."""
-
-    def construct_mapping(self, node, deep=False):
-        seen = set()
-        for key_node, _value in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                dup = key in seen
-            except TypeError:  # an unhashable key (a list): the mapping refuses it below
-                continue
-            if dup:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"key {key!r} given twice", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?"
-        r"|[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)"
-        r"|\.[0-9_]+(?:[eE][-+][0-9]+)?"
-        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"
-    ),
-    list("-+0123456789."),
-)
 
 
 def config_dir() -> Path:

@@ -60,6 +60,7 @@ from hopper_ros.node_util import (
     qos_best_effort,
     qos_latched,
     qos_stream,
+    refuse_sim_time_in_real_time,
     robot_parameters,
     run_node,
     stamp_to_float,
@@ -117,6 +118,7 @@ class BridgeNode(LifecycleNode):
         self.timing = PeriodTiming(self.period)
         self._wall_minus_mono = time.time() - time.monotonic()
         autostart = declare(self, "autostart", False, "configure and activate at start")
+        refuse_sim_time_in_real_time(self, True)  # a robot has no simulated time
         self.core: BridgeCore | None = None
         self._configure_error = ""
         self.sock: socket.socket | None = None

@@ -108,6 +108,35 @@ def publish_status(node, pub, what: str, level, message: str, values: dict, stam
     pub.publish(arr)
 
 
+def steady_timer(node, period: float, callback):
+    """A timer on the steady clock: a watchdog keeps its period whatever the node's time is
+    (with use_sim_time and no /clock a ROS-time timer would never fire)."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def refuse_sim_time_in_real_time(node, realtime: bool) -> None:
+    """A node whose loop runs against the wall clock (the real-time simulator, the bridge)
+    refuses ``use_sim_time:=true`` at start, naming the parameter: its stamps are system time
+    and nothing publishes /clock."""
+    if realtime and node.get_parameter("use_sim_time").value:
+        raise ValueError(
+            "parameter 'use_sim_time': true, but this node runs in real time (its stamps are "
+            "system time and no /clock is published); only a lockstep simulator's graph runs "
+            "on simulated time"
+        )
+
+
+def _refuse_clock_change(params) -> SetParametersResult:
+    for p in params:
+        if p.name == "use_sim_time":
+            return refuse(
+                "parameter 'use_sim_time' cannot change under a running loop: set it at start"
+            )
+    return SetParametersResult(successful=True)
+
+
 def refuse(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=False, reason=reason)
 
@@ -326,7 +355,11 @@ def check_command_line(args, usage: str) -> None:
 
     argv = list(sys.argv if args is None else args)
     prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
-    user = [a for a in remove_ros_args(args=argv) if a != sys.argv[0]]
+    try:
+        user = [a for a in remove_ros_args(args=argv) if a != sys.argv[0]]
+    except Exception as e:  # rcl refusing the ROS arguments
+        print(f"{prog}: the ROS arguments are not valid: {_rcl_reason(e)}", file=sys.stderr)
+        raise SystemExit(2) from None
     if not user:
         return
     if user[0] in ("-h", "--help"):
@@ -340,25 +373,127 @@ def check_command_line(args, usage: str) -> None:
     raise SystemExit(2)
 
 
+def params_files(args) -> list[str]:
+    """The files of ``--params-file`` among the ROS arguments of ``args`` (None: sys.argv)."""
+    argv = list(sys.argv if args is None else args)
+    out, ros = [], False
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            ros = True
+        elif a == "--":
+            ros = False
+        elif ros and a == "--params-file" and i + 1 < len(argv):
+            out.append(argv[i + 1])
+    return out
+
+
+def read_params_files(args) -> dict[str, dict]:
+    """Every ``--params-file`` read and checked before ROS parses it (its parser follows
+    aliases, reads FIFOs and devices, and keeps the last of a key given twice): a regular file
+    of at most 1 MiB, YAML without aliases, 32 levels at most, no key twice, each entry
+    ``<node>: {ros__parameters: {...}}``. Returns file -> {node pattern: {name: value}}
+    (nested names joined by dots); raises ValueError naming the file and the problem."""
+    from hopper_description.bounded_io import UnsafeFileError, load_yaml_file
+
+    out = {}
+    for path in params_files(args):
+        try:
+            data = load_yaml_file(path, what="parameter file")
+        except UnsafeFileError as e:
+            raise ValueError(f"--params-file {e}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"--params-file {path}: expected '<node>: {{ros__parameters: ...}}'")
+        entries = {}
+        for node, body in data.items():
+            if not (isinstance(body, dict) and isinstance(body.get("ros__parameters"), dict)):
+                raise ValueError(
+                    f"--params-file {path}: entry {node!r} has no 'ros__parameters' mapping"
+                )
+            entries[str(node)] = dict(_flatten(body["ros__parameters"]))
+        out[path] = entries
+    return out
+
+
+def _flatten(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict):
+            yield from _flatten(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def check_params_files(files: dict[str, dict], nodes) -> None:
+    """After the nodes declared their parameters: a key of an entry for a named node that
+    this node does not declare, or of a ``/**`` entry that no node of the process declares
+    (nor the robot's parameter table), is refused with its name (ROS ignores it)."""
+    import fnmatch
+
+    from hopper_description.parameters import SPEC
+
+    def applies(pattern: str, node) -> bool:
+        fqn = node.get_fully_qualified_name()
+        pat = pattern if pattern.startswith("/") else "/" + pattern
+        return fnmatch.fnmatchcase(fqn, pat.replace("**", "*")) or pattern == node.get_name()
+
+    for path, entries in files.items():
+        for pattern, params in entries.items():
+            targets = [n for n in nodes if applies(pattern, n)]
+            if pattern == "/**":
+                unknown = [
+                    k
+                    for k in params
+                    if k not in SPEC and k != "model" and not any(n.has_parameter(k) for n in nodes)
+                ]
+            else:
+                unknown = [k for k in params for n in targets if not n.has_parameter(k)]
+            if unknown:
+                who = "any node of this process" if pattern == "/**" else f"node {pattern}"
+                raise ValueError(
+                    f"--params-file {path}: unknown parameter(s) {sorted(set(unknown))} for "
+                    f"{who} (`--help` lists the parameters)"
+                )
+
+
+def _rcl_reason(e: Exception) -> str:
+    """rcl's message without its C source locations."""
+    return str(e).split(", at /")[0].strip()
+
+
 def run_nodes(factories, args=None, usage: str | None = None) -> None:
     """Create the nodes, spin them on one executor until SIGINT or SIGTERM, then leave each
     safe and shut down. A node that fails to start ends the process with exit code 2. It is
     the process's main: once the robot is safe, an alarm ends the process should the rest of
     its end stall (:func:`_arm_teardown_alarm`).
     ``usage``: the ``--help`` text (see :func:`check_command_line`)."""
+    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    try:  # before anything of ROS parses the command line (rcl reads --params-file)
+        files = read_params_files(args)
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
     check_command_line(args, usage or "")
-    init_ros(args)
+    try:
+        init_ros(args)
+    except Exception as e:  # rcl refusing the ROS arguments (a malformed remap, ...)
+        print(f"{prog}: the ROS arguments are not valid: {_rcl_reason(e)}", file=sys.stderr)
+        raise SystemExit(2) from None
     nodes = []
+    factory = None
     try:
         for factory in factories:
             nodes.append(factory())
+        factory = None
+        check_params_files(files, nodes)
     except Exception as e:
-        print(f"{getattr(factory, '__name__', factory)}: {e}", flush=True)
+        where = getattr(factory, "__name__", factory) if factory is not None else prog
+        print(f"{where}: {e}", file=sys.stderr, flush=True)
         for n in nodes:
             leave_safe(n)
             n.destroy_node()
         rclpy.try_shutdown()
         raise SystemExit(2) from e
+    for n in nodes:  # the node's time base is fixed once its loop runs
+        n.add_on_set_parameters_callback(_refuse_clock_change)
     ex = make_executor()
     for n in nodes:
         ex.add_node(n)

@@ -63,6 +63,7 @@ from hopper_ros.node_util import (
     qos_events,
     qos_latched,
     qos_stream,
+    refuse_sim_time_in_real_time,
     robot_parameters,
     run_node,
     stamp_to_float,
@@ -121,6 +122,7 @@ class SimulatorNode(Node):
         except ParameterError as e:
             self.get_logger().fatal(str(e))
             raise
+        refuse_sim_time_in_real_time(self, self.mode == "realtime")
         self.core = SimulatorCore(params, cfg)
         # Stamps = epoch + simulated time: system time in real time, /clock time in lockstep.
         self.epoch = 0.0 if self.mode == "lockstep" else time.time()
