@@ -117,13 +117,19 @@ def per_hop(data: dict) -> list[dict]:
             loss = _passive_loss(par, prev_clearance)
             row["E_elec_J"] = r["electrical_energy_J"]
             row["E_elec_stance_J"] = r["electrical_energy_stance_J"]
-            row["eta_elec"] = loss / r["electrical_energy_J"]
-            row["eta_elec_stance"] = loss / r["electrical_energy_stance_J"]
+            row["eta_elec"] = efficiency(loss, r["electrical_energy_J"])
+            row["eta_elec_stance"] = efficiency(loss, r["electrical_energy_stance_J"])
         if r["apex_clearance_true_m"] is not None:
             row["apex_clearance_true_m"] = r["apex_clearance_true_m"]
         rows.append(row)
         prev_clearance = r["apex_clearance_est_m"]
     return rows
+
+
+def efficiency(loss: float, energy: float) -> float:
+    """``loss / energy``, NaN when the hop's recorded energy is not positive (a hop whose
+    samples a real-time recorder missed, a robot that stood, a board without velocities)."""
+    return loss / energy if math.isfinite(energy) and energy > 0.0 else NAN
 
 
 _LOSS: dict = {}  # (parameter hash, clearance [mm]) -> passive loss [J]

@@ -91,3 +91,12 @@ def test_true_events_give_apexes_and_touchdown_delays_without_samples():
     acc = ev.estimator_accuracy()
     assert acc["touchdown_delay_s_max"] == pytest.approx(0.002)
     assert acc["domain_agreement"] == 1.0 and acc["samples_compared"] == 1
+
+
+def test_a_hop_without_recorded_energy_has_no_efficiency():
+    import math
+
+    from hopper_bringup.analyze_bag import efficiency
+
+    assert efficiency(1.0, 4.0) == 0.25
+    assert all(math.isnan(efficiency(1.0, e)) for e in (0.0, -1e-12, math.nan))
