@@ -80,3 +80,39 @@ def test_an_unknown_parameter_of_a_named_node_is_refused(tmp_path, ros_env):
     out = r.stdout + r.stderr
     assert r.returncode == 2 and "unknown parameter(s) ['watchdog_timout']" in out, out[-800:]
     assert "Traceback" not in out
+
+
+def test_commands_name_a_bad_parameter_file_or_a_taken_port_without_a_traceback(tmp_path, ros_env):
+    import socket
+
+    lib = ROOT / "install"
+    missing = tmp_path / "missing.yaml"
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    port = taken.getsockname()[1]
+    try:
+        cases = [
+            ([lib / "hopper_bringup/lib/hopper_bringup/bringup", "--params", missing], "bringup"),
+            (
+                [lib / "hopper_hardware/lib/hopper_hardware/hardware_emulator", "--insecure",
+                 "--params", missing],
+                "hardware_emulator",
+            ),
+            (
+                [lib / "hopper_planning/lib/hopper_planning/reproduce", "--out", tmp_path / "r",
+                 "--single-params", missing],
+                "reproduce",
+            ),
+        ]  # fmt: skip
+        for cmd, prog in cases:
+            r, _ = run([str(c) for c in cmd], ros_env)
+            out = r.stdout + r.stderr
+            assert r.returncode == 2 and f"{prog}: {missing}" in out, out[-800:]
+            assert "Traceback" not in out
+        emulator = lib / "hopper_hardware/lib/hopper_hardware/hardware_emulator"
+        r, _ = run([str(emulator), "--insecure", "--port", str(port)], ros_env)
+        out = r.stdout + r.stderr
+        assert r.returncode == 2 and f"cannot open udp/{port}" in out, out[-800:]
+        assert "Traceback" not in out
+    finally:
+        taken.close()

@@ -41,7 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from hopper_control.trajectory_file import default_trajectory_dir
 from hopper_description.model import HopperModel
-from hopper_description.parameters import default_params, load_params
+from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_hardware.wire import write_key
 from hopper_msgs.msg import HopState
 from hopper_planning.optimize import ensure_trajectory
@@ -246,7 +246,11 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     o = options(a)
     switches = {int(h): float(c) for h, c in (s.split(":") for s in a.switch)}
-    model = HopperModel(load_params(a.params) if a.params else default_params(a.model))
+    try:
+        model = HopperModel(load_params(a.params) if a.params else default_params(a.model))
+    except ParameterError as e:
+        print(f"bringup: {e}", file=sys.stderr)
+        return 2
     for c in {a.clearance, *switches.values()}:  # before the graph: no node optimizes
         ensure_trajectory(a.trajectory_dir, model, c, lambda s: print(f"bringup: {s}"))
     specs = build_graph(o)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from hopper_description.model import HopperModel
-from hopper_description.parameters import default_params, load_params
+from hopper_description.parameters import ParameterError, default_params, load_params
 from hopper_description.realtime import configure_process, freeze_gc
 from hopper_hardware.wire import (
     C_ENABLE,
@@ -483,7 +483,11 @@ def main(argv=None) -> int:
         v = getattr(a, name)
         if not 0.0 <= v <= 1.0:
             ap.error(f"--{name} {v}: a probability, allowed range [0, 1]")
-    params = load_params(a.params) if a.params else default_params(a.model)
+    try:
+        params = load_params(a.params) if a.params else default_params(a.model)
+    except ParameterError as e:
+        print(f"hardware_emulator: {e}", file=sys.stderr)
+        return 2
     faults = Faults(
         a.loss,
         a.delay,
@@ -497,7 +501,11 @@ def main(argv=None) -> int:
     )
     board = Board(params, a.clearance, a.period, a.watchdog, a.seed, key=key)
     board.hold = a.hold_until_enabled
-    link = Link(a.port, (a.bridge_host, a.bridge_port), faults)
+    try:
+        link = Link(a.port, (a.bridge_host, a.bridge_port), faults)
+    except OSError as e:
+        print(f"hardware_emulator: cannot open udp/{a.port}: {e.strerror or e}", file=sys.stderr)
+        return 2
     print(f"hardware_emulator: board on udp/{a.port}, bridge at {a.bridge_host}:{a.bridge_port}")
     sys.stdout.flush()
     log = open(a.truth_log, "w") if a.truth_log else None

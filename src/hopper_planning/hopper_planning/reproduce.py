@@ -20,7 +20,7 @@ from pathlib import Path
 
 from hopper_control.trajectory_file import load_trajectory, save_trajectory
 from hopper_description.model import HopperModel
-from hopper_description.parameters import default_params, load_params
+from hopper_description.parameters import ParameterError, default_params, load_params
 
 from . import analysis, closed_loop
 from .optimizer import CYCLES, PAPER_CYCLE, OptimizationError, guess_from, solve_best, solve_hop
@@ -442,14 +442,18 @@ def main(argv=None) -> int:
         help="foot clearances [m] of the return maps (default: all five)",
     )
     a = ap.parse_args(argv)
-    models = {
-        "single": HopperModel(
-            load_params(a.single_params) if a.single_params else default_params("single")
-        ),
-        "double": HopperModel(
-            load_params(a.double_params) if a.double_params else default_params("double")
-        ),
-    }
+    try:
+        models = {
+            "single": HopperModel(
+                load_params(a.single_params) if a.single_params else default_params("single")
+            ),
+            "double": HopperModel(
+                load_params(a.double_params) if a.double_params else default_params("double")
+            ),
+        }
+    except ParameterError as e:
+        print(f"reproduce: {e}", file=sys.stderr)
+        return 2
     try:
         run(a.out, models, eigen_clearances=tuple(a.eigen_clearances))
     except OptimizationError as e:
