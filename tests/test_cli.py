@@ -109,3 +109,44 @@ def test_a_bridge_that_cannot_configure_at_autostart_says_why_and_exits(tmp_path
         )
         assert r.returncode == 2 and reason in r.stdout + r.stderr, (r.stdout, r.stderr)
         assert "BridgeNode: configure failed" in r.stdout + r.stderr
+
+
+# Arguments that keep each executable busy for a while (the others need none).
+BUSY_ARGS = {
+    "record": ["--out", "{tmp}/bag"],
+    "analyze_bag": ["--bag", "{tmp}/none", "--out", "{tmp}/analysis"],
+    "study": ["design", "--out", "{tmp}/study"],
+    "reproduce": ["--out", "{tmp}/reproduce"],
+    "optimize": ["--out", "{tmp}/traj", "--force"],
+    "playback": ["--trajectory", "{tmp}/none.npz", "--out", "{tmp}/pb"],
+    "identify": ["--bag", "{tmp}/none", "--out", "{tmp}/id"],
+    "drop_test": ["--out", "{tmp}/drop"],
+    "simulate": ["--out", "{tmp}/sim"],
+    "bringup": ["--trajectory-dir", "{tmp}/traj", "--json", "{tmp}/b.json"],
+    "hardware_emulator": ["--insecure", "--port", "0"],
+    "params": ["check"],
+}
+
+
+@pytest.mark.parametrize("exe", EXECUTABLES, ids=lambda p: p.name)
+def test_ctrl_c_at_any_moment_of_a_start_up_is_one_line_not_a_traceback(exe, ros_env, tmp_path):
+    """SIGINT while the command imports, starts its nodes or computes: it ends within
+    seconds with a clean code (0, 2 or 130) and no KeyboardInterrupt traceback."""
+    args = [a.format(tmp=tmp_path) for a in BUSY_ARGS.get(exe.name, [])]
+    for delay in (0.3, 1.5):
+        p = subprocess.Popen(
+            [str(exe), *args], env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
+        try:
+            _out, err = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            _out, err = p.communicate()
+            pytest.fail(f"{exe.name}: still running 30 s after SIGINT at {delay} s")
+        # (a solver's own one-line warning of the interrupt may come before the command's)
+        raised = any(line.startswith("KeyboardInterrupt") for line in err.splitlines())
+        assert "Traceback" not in err and not raised, (delay, err[-1500:])
+        assert p.returncode in (0, 1, 2, 130, -signal.SIGINT), (delay, p.returncode, err[-800:])

@@ -22,13 +22,13 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "bringup = hopper_bringup.bringup:main",
-            "composed = hopper_bringup.composed:main",
-            "record = hopper_bringup.record:main",
-            "analyze_bag = hopper_bringup.analyze_bag:main",
-            "drop_test = hopper_bringup.drop_test:main",
-            "identify = hopper_bringup.identify:main",
-            "live_view = hopper_bringup.live_view:main",
+            "bringup = hopper_bringup.entry:bringup",
+            "composed = hopper_bringup.entry:composed",
+            "record = hopper_bringup.entry:record",
+            "analyze_bag = hopper_bringup.entry:analyze_bag",
+            "drop_test = hopper_bringup.entry:drop_test",
+            "identify = hopper_bringup.entry:identify",
+            "live_view = hopper_bringup.entry:live_view",
         ],
     },
 )

@@ -22,9 +22,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "estimator_node = hopper_control.estimator_node:main",
-            "controller_node = hopper_control.controller_node:main",
-            "monitor_node = hopper_control.monitor_node:main",
+            "estimator_node = hopper_control.entry:estimator_node",
+            "controller_node = hopper_control.entry:controller_node",
+            "monitor_node = hopper_control.entry:monitor_node",
         ],
     },
 )

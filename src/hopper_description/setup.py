@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "params = hopper_description.cli:main",
+            "params = hopper_description.entry:params",
         ],
     },
 )

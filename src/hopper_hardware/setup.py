@@ -22,8 +22,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "bridge_node = hopper_hardware.bridge_node:main",
-            "hardware_emulator = hopper_hardware.hardware_emulator:main",
+            "bridge_node = hopper_hardware.entry:bridge_node",
+            "hardware_emulator = hopper_hardware.entry:hardware_emulator",
         ],
     },
 )

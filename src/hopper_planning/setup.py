@@ -19,10 +19,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "optimize = hopper_planning.optimize:main",
-            "reproduce = hopper_planning.reproduce:main",
-            "playback = hopper_planning.playback:main",
-            "study = hopper_planning.study:main",
+            "optimize = hopper_planning.entry:optimize",
+            "reproduce = hopper_planning.entry:reproduce",
+            "playback = hopper_planning.entry:playback",
+            "study = hopper_planning.entry:study",
         ],
     },
 )

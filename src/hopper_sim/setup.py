@@ -22,8 +22,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "sim_node = hopper_sim.sim_node:main",
-            "simulate = hopper_sim.simulate:main",
+            "sim_node = hopper_sim.entry:sim_node",
+            "simulate = hopper_sim.entry:simulate",
         ],
     },
 )

@@ -130,6 +130,13 @@ CYCLES: dict[str, tuple[str, tuple[PhaseSpec, ...], str]] = {
 PAPER_CYCLE = {"double": "double_paper", "single": "single"}
 
 
+def _interrupted() -> bool:
+    """Whether a SIGINT is what ended the solve (the console guard records it)."""
+    from hopper_description.console import interrupted
+
+    return interrupted()
+
+
 class OptimizationError(RuntimeError):
     """The NLP did not converge; ``report`` holds solver status and constraint violation."""
 
@@ -345,10 +352,14 @@ def solve_hop(
     try:
         sol = opti.solve()
         ok = True
-    except RuntimeError:
+    except RuntimeError as e:
+        if "KeyboardInterrupt" in str(e):  # IPOPT caught a Ctrl-C: the user's, not a failure
+            raise KeyboardInterrupt from None
         sol = opti.debug
         ok = False
     stats = opti.stats()
+    if stats.get("return_status") == "NonIpopt_Exception_Thrown" and _interrupted():
+        raise KeyboardInterrupt
     it = stats.get("iterations", {})
     report = {
         "status": stats.get("return_status", "unknown"),
