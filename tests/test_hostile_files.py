@@ -103,6 +103,11 @@ def test_commands_name_a_bad_parameter_file_or_a_taken_port_without_a_traceback(
                  "--single-params", missing],
                 "reproduce",
             ),
+            (
+                [lib / "hopper_bringup/lib/hopper_bringup/drop_test", "--out", tmp_path / "d",
+                 "--params", missing],
+                "drop_test",
+            ),
         ]  # fmt: skip
         for cmd, prog in cases:
             r, _ = run([str(c) for c in cmd], ros_env)

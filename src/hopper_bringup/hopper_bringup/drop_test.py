@@ -45,6 +45,10 @@ def run_drop(height: float, seconds: float, bag: Path, model: str, params, env) 
         t0 = time.monotonic()
         while t_sim[0] < seconds and time.monotonic() - t0 < 60 + 10 * seconds:
             rclpy.spin_once(node, timeout_sec=0.1)
+            dead = sup.dead()
+            if dead:
+                print(f"drop_test: process(es) ended early: {dead}", file=sys.stderr)
+                break
     except StartError as e:
         print(f"drop_test: {e}", file=sys.stderr)
     finally:
@@ -66,6 +70,14 @@ def main(argv=None) -> int:
     ap.add_argument("--params", type=Path, help="YAML parameters of the simulated robot")
     a = ap.parse_args(argv)
     heights = [float(h) for h in a.heights.split(",")]
+    if a.params is not None:  # the simulator would refuse it: say so before anything starts
+        from hopper_description.parameters import ParameterError, load_params
+
+        try:
+            load_params(a.params)
+        except ParameterError as e:
+            print(f"drop_test: {e}", file=sys.stderr)
+            return 2
     a.out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     rclpy.init()
