@@ -282,7 +282,7 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
                 break
             time.sleep(0.5)
         assert not r.success and "not a readable" in r.message, r.message
-        # Its hash matches, its arrays are empty: refused at load, not at the next apex.
+        # Its hashes match, its arrays are empty: refused at load, not at the next apex.
         made = subprocess.run(
             [OPTIMIZE, "--model", "double", "--clearance", "0.3", "--out", str(tmp_path / "t")],
             env=ros_env,
@@ -294,6 +294,9 @@ def test_controller_load_trajectory_service_checks_the_file(ros_env, ros, tmp_pa
         d = dict(np.load(tmp_path / "t" / "double_0.30.npz", allow_pickle=False))
         for k in ("tau", "u", "y_ref", "yd_ref"):
             d[k] = np.zeros(0)
+        from hopper_control.trajectory_file import content_hash
+
+        d["content_hash"] = content_hash(d)  # as a faulty writer would: the arrays refuse it
         empty = tmp_path / "empty.npz"
         np.savez(empty, **d)
         r = call(ros, LoadTrajectory, LOAD, LoadTrajectory.Request(path=str(empty)))
