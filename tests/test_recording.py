@@ -252,3 +252,24 @@ def test_a_killed_recorder_leaves_a_bag_that_is_reindexed_and_analyzed(ros_env, 
     assert "reindexed" in r.stdout, r.stdout + r.stderr
     assert (bag2 / "metadata.yaml").exists()
     assert "Traceback" not in r.stderr  # no hop_state in it: a clear error, not a crash
+
+
+def test_real_time_and_hardware_bags_are_analyzed(ros_env, tmp_path):
+    """Bags of the real-time graph (the chained simulator) and of the hardware backend (the
+    board emulator: positions only, no ground truth) analyse to a row per hop."""
+    from test_graph import bringup
+    from test_hardware import hardware_backend
+
+    traj = tmp_path / "traj"
+    for name, args in (("realtime", ["--mode", "realtime"]), ("hardware", hardware_backend())):
+        bag = tmp_path / name
+        s = bringup(ros_env, traj, tmp_path, "--hops", "8", "--record", str(bag), *args)
+        assert s["exit_codes"].get("recorder") == 0, s["exit_codes"]
+        out = tmp_path / f"{name}_analysis"
+        r = subprocess.run(
+            [str(ANALYZE), "--bag", str(bag), "--out", str(out)],
+            env=ros_env, capture_output=True, text=True, timeout=180,
+        )  # fmt: skip
+        assert r.returncode == 0 and "Traceback" not in r.stderr, r.stdout + r.stderr[-2000:]
+        rows = (out / "hops.csv").read_text().splitlines()
+        assert len(rows) - 1 >= 6, (name, rows[:3])
