@@ -337,14 +337,16 @@ def end_process(node, code: int, limit: float = TEARDOWN_LIMIT) -> None:
 
 def summarize(a, o, w: Watcher, sup: Supervisor, ok, wall, codes, interrupted, t_run) -> dict:
     print(sup.recorder_output, end="")
+    from hopper_description.bounded_io import MAX_SIDE_FILE, read_text_bounded
+
     if o.truth_log is not None and o.truth_log.exists():  # the emulator's true apexes
-        for line in o.truth_log.read_text().splitlines():
+        for line in read_text_bounded(o.truth_log, MAX_SIDE_FILE, "truth log").splitlines():
             apex = json.loads(line)
             w.eval.true_apex[apex["hop"]] = apex["clearance"]
             w.eval.unanswered[apex["hop"]] = apex.get("unanswered_periods")
     board = {}
     if o.board_summary is not None and o.board_summary.exists():
-        board = json.loads(o.board_summary.read_text())
+        board = json.loads(read_text_bounded(o.board_summary, MAX_SIDE_FILE, "board summary"))
     usage = resource.getrusage(resource.RUSAGE_SELF)
     sup.cpu_share["bringup"] = round(
         (usage.ru_utime + usage.ru_stime) / (time.monotonic() - t_run), 3

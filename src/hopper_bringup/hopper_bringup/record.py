@@ -191,8 +191,10 @@ def _set_distro(metadata: Path):
     """The ROS distribution the bag was recorded with (rosbags writes its own name there)."""
     import os
 
+    from hopper_description.bounded_io import MAX_SIDE_FILE, read_text_bounded
+
     if metadata.exists():
-        text = metadata.read_text()
+        text = read_text_bounded(metadata, MAX_SIDE_FILE, "bag metadata")
         distro = os.environ.get("ROS_DISTRO", "kilted")
         metadata.write_text(text.replace("ros_distro: rosbags", f"ros_distro: {distro}"))
 

@@ -224,11 +224,13 @@ class KeyFileError(ValueError):
 def load_key(path: str | Path) -> bytes:
     """The 32-byte link key from a file of 64 hex digits that only its owner may read or
     write (mode 0600 or stricter)."""
+    from hopper_description.bounded_io import UnsafeFileError, read_text_bounded
+
     path = Path(path)
     try:
         st = path.stat()
-        text = path.read_text().strip()
-    except (OSError, UnicodeDecodeError) as e:
+        text = read_text_bounded(path, 4096, "link key file").strip()  # a key is 64 digits
+    except (OSError, UnsafeFileError) as e:
         raise KeyFileError(f"link key file {path}: cannot read it ({e})") from None
     if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise KeyFileError(

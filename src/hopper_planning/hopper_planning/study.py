@@ -24,8 +24,6 @@ import json
 import sys
 from pathlib import Path
 
-import yaml
-
 from . import calibrate_study, design_study, robustness_study
 from .study_runner import StudyIncomplete, expand_grid, run_tasks, write_table
 
@@ -43,10 +41,12 @@ def load_config(path: Path | None, study) -> dict:
     cfg = {key: dict(default)}
     if path is None:
         return cfg
+    from hopper_description.bounded_io import UnsafeFileError, load_yaml_file
+
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise SystemExit(f"study: cannot read --config {path}: {e}") from None
+        data = load_yaml_file(path, what="study config") or {}
+    except UnsafeFileError as e:
+        raise SystemExit(f"study: cannot read --config {e}") from None
     if not isinstance(data, dict) or set(data) - {key}:
         raise SystemExit(f"study: --config {path}: expected a mapping with '{key}'")
     given = data.get(key, {})

@@ -24,6 +24,8 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
+from hopper_description.bounded_io import MAX_SIDE_FILE, read_text_bounded
+
 LOST = "worker lost:"  # the error of a task without a result (stored so by older versions)
 
 
@@ -108,8 +110,8 @@ def run_tasks(
     for k in keys:
         f = cache / f"{k}.json"
         if f.exists():
-            try:
-                res = json.loads(f.read_text())["result"]
+            try:  # (UnsafeFileError is a ValueError: a task file grown past 16 MiB)
+                res = json.loads(read_text_bounded(f, MAX_SIDE_FILE, "task result"))["result"]
             except (OSError, ValueError, KeyError):
                 f.unlink()  # a torn file of an older writer: run the task again
                 continue
