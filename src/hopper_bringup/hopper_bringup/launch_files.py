@@ -48,7 +48,8 @@ class LaunchFile:
     name: str
     doc: str
     arguments: list[Argument]
-    graphs: list[tuple[str, list[NodeSpec]]]  # (namespace or a placeholder, processes)
+    graph: list[NodeSpec]  # the processes, started once under each namespace
+    namespaces: list[str]  # names, or the placeholder of the namespace argument
     usage: str = ""
     conditions: dict[str, str] = field(default_factory=dict)  # role -> boolean argument
 
@@ -65,25 +66,24 @@ COMMON = [
 NAMESPACE = Argument("namespace", "", "the graph's namespace (its nodes, topics and clock)")
 
 
+# The launch arguments every file has, as the graph's options.
+COMMON_OPTIONS = {
+    "model": var("model"),
+    "clearance": var("clearance"),
+    "initial_clearance": var("clearance"),
+    "trajectory_dir": var("trajectory_dir"),
+}
+
+
 def _sim_graph() -> list[NodeSpec]:
-    o = GraphOptions(
-        model=var("model"),
-        clearance=var("clearance"),
-        initial_clearance=var("clearance"),
-        trajectory_dir=var("trajectory_dir"),
-        mode="lockstep",
-    )
-    return build_graph(o)
+    return build_graph(GraphOptions(**COMMON_OPTIONS, mode="lockstep"))
 
 
 def _hardware_graph() -> list[NodeSpec]:
     """The bringup's real-time hardware graph: the board emulator (unless ``emulate:=false``),
     the control-loop host (bridge, estimator, controller in one process) and the monitor."""
     o = GraphOptions(
-        model=var("model"),
-        clearance=var("clearance"),
-        initial_clearance=var("clearance"),
-        trajectory_dir=var("trajectory_dir"),
+        **COMMON_OPTIONS,
         mode="realtime",
         backend="hardware",
         key_file=var("key_file"),
@@ -115,7 +115,8 @@ def launch_files() -> list[LaunchFile]:
             "controller and the Poincaré monitor, each its own process (the bringup's default "
             "graph).",
             [*COMMON, NAMESPACE],
-            [(var("namespace"), _sim_graph())],
+            _sim_graph(),
+            [var("namespace")],
             "ros2 launch hopper_bringup hopper.launch.py [model:=single] [clearance:=0.25] "
             "[namespace:=robot1]",
         ),
@@ -125,7 +126,8 @@ def launch_files() -> list[LaunchFile]:
             "control-loop host (hardware bridge, phase estimator and controller in one "
             "process) and the Poincaré monitor (the bringup's --backend hardware graph).",
             [*COMMON, NAMESPACE, *hardware_args],
-            [(var("namespace"), _hardware_graph())],
+            _hardware_graph(),
+            [var("namespace")],
             "ros2 launch hopper_bringup hopper_hardware.launch.py key_file:=/path/link.key "
             "[emulate:=false board_host:=192.168.1.20]",
             conditions={"board": "emulate"},
@@ -135,7 +137,8 @@ def launch_files() -> list[LaunchFile]:
             "Two hopper graphs side by side in lockstep, namespaces robot1 and robot2, each "
             "with its own simulated clock.",
             COMMON,
-            [(ns, _sim_graph()) for ns in ("robot1", "robot2")],
+            _sim_graph(),
+            ["robot1", "robot2"],
             "ros2 launch hopper_bringup two_robots.launch.py [model:=single]",
         ),
     ]
@@ -179,7 +182,8 @@ def _args(spec: NodeSpec) -> list:
     return args
 
 
-def _node(spec: NodeSpec, namespace: str, condition: str | None) -> str:
+def _node(spec: NodeSpec, condition: str | None) -> str:
+    """The action of one process; its namespace is the generated ``graph()``'s argument."""
     cond = f", condition=IfCondition(Var({condition!r}))" if condition else ""
     if not spec.ros:  # the board emulator: a plain process
         cmd = [f"ExecutableInPackage({spec.executable!r}, {spec.package!r})"]
@@ -190,7 +194,7 @@ def _node(spec: NodeSpec, namespace: str, condition: str | None) -> str:
         f"executable={spec.executable!r}",
         # (not for a process of several nodes: a name remaps every node of it)
         f"name={spec.node_name!r}" if spec.node_name and spec.executable != "composed" else "",
-        f"namespace={_expr(namespace)}",
+        "namespace=namespace",
         f"parameters=[{_expr(spec.parameters, parameter=True)}]" if spec.parameters else "",
         f"arguments={_expr(_args(spec))}" if spec.args else "",
         # A relative clock: /clock at the root, <namespace>/clock in one (one per graph).
@@ -214,12 +218,12 @@ def render(lf: LaunchFile) -> str:
         + f", description={a.description!r})"
         for a in lf.arguments
     ]
-    actions = []
-    for namespace, specs in lf.graphs:
-        for s in specs:
-            if s.role in ("recorder", "live_view"):
-                continue  # a ROS install records with `ros2 bag record`
-            actions.append(_node(s, namespace, lf.conditions.get(s.role)))
+    actions = [  # (a ROS install records with `ros2 bag record`)
+        _node(s, lf.conditions.get(s.role))
+        for s in lf.graph
+        if s.role not in ("recorder", "live_view")
+    ]
+    graphs = [f"*graph({_expr(ns)})" for ns in lf.namespaces]
     doc = textwrap.fill(lf.doc, 96)
     usage = textwrap.fill(lf.usage, 92, initial_indent="    ", subsequent_indent="        ")
     text = f'''{HEADER}
@@ -237,8 +241,13 @@ from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import ExecutableInPackage
 
 
+def graph(namespace):
+    """The graph's processes, its nodes under ``namespace``."""
+    return [{", ".join(actions)}]
+
+
 def generate_launch_description():
-    return LaunchDescription([{", ".join([*args, *actions])}])
+    return LaunchDescription([{", ".join([*args, *graphs])}])
 '''
     if "ParameterValue(" not in "".join(actions):
         text = text.replace("from launch_ros.parameter_descriptions import ParameterValue\n", "")

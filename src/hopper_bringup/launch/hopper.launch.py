@@ -14,6 +14,72 @@ from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
 
+def graph(namespace):
+    """The graph's processes, its nodes under ``namespace``."""
+    return [
+        Node(
+            package="hopper_sim",
+            executable="sim_node",
+            name="hopper_sim",
+            namespace=namespace,
+            parameters=[
+                {
+                    "model": ParameterValue(Var("model"), value_type=str),
+                    "mode": "lockstep",
+                    "initial_clearance": Var("clearance"),
+                    "sensor_set": "full",
+                    "seed": 0,
+                    "perturb_every": 0,
+                    "control_period": 0.001,
+                    "actuation_delay_periods": 0,
+                    "rt_priority": 0,
+                    "min_subscribers": 1,
+                    "min_truth_subscribers": 0,
+                }
+            ],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+        Node(
+            package="hopper_control",
+            executable="estimator_node",
+            namespace=namespace,
+            parameters=[{"use_sim_time": True, "control_period": 0.001}],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+        Node(
+            package="hopper_control",
+            executable="controller_node",
+            namespace=namespace,
+            parameters=[
+                {
+                    "trajectory_dir": ParameterValue(Var("trajectory_dir"), value_type=str),
+                    "clearance": Var("clearance"),
+                    "use_sim_time": True,
+                    "control_period": 0.001,
+                }
+            ],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+        Node(
+            package="hopper_control",
+            executable="monitor_node",
+            namespace=namespace,
+            parameters=[
+                {
+                    "target_clearance": Var("clearance"),
+                    "use_sim_time": True,
+                    "control_period": 0.001,
+                }
+            ],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+    ]
+
+
 def generate_launch_description():
     return LaunchDescription(
         [
@@ -37,65 +103,6 @@ def generate_launch_description():
                 default_value="",
                 description="the graph's namespace (its nodes, topics and clock)",
             ),
-            Node(
-                package="hopper_sim",
-                executable="sim_node",
-                name="hopper_sim",
-                namespace=Var("namespace"),
-                parameters=[
-                    {
-                        "model": ParameterValue(Var("model"), value_type=str),
-                        "mode": "lockstep",
-                        "initial_clearance": Var("clearance"),
-                        "sensor_set": "full",
-                        "seed": 0,
-                        "perturb_every": 0,
-                        "control_period": 0.001,
-                        "actuation_delay_periods": 0,
-                        "rt_priority": 0,
-                        "min_subscribers": 1,
-                        "min_truth_subscribers": 0,
-                    }
-                ],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
-            Node(
-                package="hopper_control",
-                executable="estimator_node",
-                namespace=Var("namespace"),
-                parameters=[{"use_sim_time": True, "control_period": 0.001}],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
-            Node(
-                package="hopper_control",
-                executable="controller_node",
-                namespace=Var("namespace"),
-                parameters=[
-                    {
-                        "trajectory_dir": ParameterValue(Var("trajectory_dir"), value_type=str),
-                        "clearance": Var("clearance"),
-                        "use_sim_time": True,
-                        "control_period": 0.001,
-                    }
-                ],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
-            Node(
-                package="hopper_control",
-                executable="monitor_node",
-                namespace=Var("namespace"),
-                parameters=[
-                    {
-                        "target_clearance": Var("clearance"),
-                        "use_sim_time": True,
-                        "control_period": 0.001,
-                    }
-                ],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
+            *graph(Var("namespace")),
         ]
     )

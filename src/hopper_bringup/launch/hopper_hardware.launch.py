@@ -16,6 +16,83 @@ from launch_ros.actions import Node
 from launch_ros.substitutions import ExecutableInPackage
 
 
+def graph(namespace):
+    """The graph's processes, its nodes under ``namespace``."""
+    return [
+        ExecuteProcess(
+            cmd=[
+                ExecutableInPackage("hardware_emulator", "hopper_hardware"),
+                "--model",
+                Var("model"),
+                "--port",
+                Var("board_port"),
+                "--bridge-port",
+                Var("bridge_port"),
+                "--clearance",
+                Var("clearance"),
+                "--seed",
+                "0",
+                "--period",
+                "0.001",
+                "--hold-until-enabled",
+                "--key-file",
+                Var("key_file"),
+                "--rt-priority",
+                "60",
+            ],
+            output="screen",
+            condition=IfCondition(Var("emulate")),
+        ),
+        Node(
+            package="hopper_bringup",
+            executable="composed",
+            namespace=namespace,
+            arguments=[
+                "--config",
+                [
+                    '{"robot": {"model": "',
+                    Var("model"),
+                    '", "peer_host": "',
+                    Var("board_host"),
+                    '", "peer_port": ',
+                    Var("board_port"),
+                    ', "local_port": ',
+                    Var("bridge_port"),
+                    ', "actuation_delay_periods": 3, "control_period": 0.001, "rt_pri',
+                    'ority": 50, "key_file": "',
+                    Var("key_file"),
+                    '", "autostart": true}, "estimator": {"use_sim_time": false, "con',
+                    'trol_period": 0.001}, "controller": {"trajectory_dir": "',
+                    Var("trajectory_dir"),
+                    '", "clearance": ',
+                    Var("clearance"),
+                    ', "use_sim_time": false, "control_period": 0.001, "actuation_del',
+                    'ay": 0.003}}',
+                ],
+                "--backend",
+                "hardware",
+                "--chain",
+            ],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+        Node(
+            package="hopper_control",
+            executable="monitor_node",
+            namespace=namespace,
+            parameters=[
+                {
+                    "target_clearance": Var("clearance"),
+                    "use_sim_time": False,
+                    "control_period": 0.001,
+                }
+            ],
+            remappings=[("/clock", "clock")],
+            output="screen",
+        ),
+    ]
+
+
 def generate_launch_description():
     return LaunchDescription(
         [
@@ -56,76 +133,6 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "bridge_port", default_value="27001", description="the bridge's UDP port"
             ),
-            ExecuteProcess(
-                cmd=[
-                    ExecutableInPackage("hardware_emulator", "hopper_hardware"),
-                    "--model",
-                    Var("model"),
-                    "--port",
-                    Var("board_port"),
-                    "--bridge-port",
-                    Var("bridge_port"),
-                    "--clearance",
-                    Var("clearance"),
-                    "--seed",
-                    "0",
-                    "--period",
-                    "0.001",
-                    "--hold-until-enabled",
-                    "--key-file",
-                    Var("key_file"),
-                    "--rt-priority",
-                    "60",
-                ],
-                output="screen",
-                condition=IfCondition(Var("emulate")),
-            ),
-            Node(
-                package="hopper_bringup",
-                executable="composed",
-                namespace=Var("namespace"),
-                arguments=[
-                    "--config",
-                    [
-                        '{"robot": {"model": "',
-                        Var("model"),
-                        '", "peer_host": "',
-                        Var("board_host"),
-                        '", "peer_port": ',
-                        Var("board_port"),
-                        ', "local_port": ',
-                        Var("bridge_port"),
-                        ', "actuation_delay_periods": 3, "control_period": 0.001, "rt_pri',
-                        'ority": 50, "key_file": "',
-                        Var("key_file"),
-                        '", "autostart": true}, "estimator": {"use_sim_time": false, "con',
-                        'trol_period": 0.001}, "controller": {"trajectory_dir": "',
-                        Var("trajectory_dir"),
-                        '", "clearance": ',
-                        Var("clearance"),
-                        ', "use_sim_time": false, "control_period": 0.001, "actuation_del',
-                        'ay": 0.003}}',
-                    ],
-                    "--backend",
-                    "hardware",
-                    "--chain",
-                ],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
-            Node(
-                package="hopper_control",
-                executable="monitor_node",
-                namespace=Var("namespace"),
-                parameters=[
-                    {
-                        "target_clearance": Var("clearance"),
-                        "use_sim_time": False,
-                        "control_period": 0.001,
-                    }
-                ],
-                remappings=[("/clock", "clock")],
-                output="screen",
-            ),
+            *graph(Var("namespace")),
         ]
     )
