@@ -7,10 +7,9 @@ import subprocess
 import time
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters
-from rosutil import spin_until
+from rosutil import call, spin_until
 
 from hopper_bringup.bringup import set_param
 from hopper_bringup.graph import GraphOptions, build_graph
@@ -30,16 +29,6 @@ def double_dir(tmp_path_factory):
     for c in (0.25, 0.3):
         ensure_trajectory(d, model, c, log=lambda s: None)
     return d
-
-
-def call(node, srv_type, name, req, timeout=20.0):
-    cli = node.create_client(srv_type, name)
-    assert cli.wait_for_service(timeout_sec=timeout), name
-    fut = cli.call_async(req)
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
-    node.destroy_client(cli)
-    assert fut.done(), name
-    return fut.result()
 
 
 def get_clearance(node) -> float:

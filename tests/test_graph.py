@@ -21,18 +21,23 @@ def traj_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("trajectories")
 
 
-def bringup(env, traj_dir, tmp_path, *args, timeout=240):
-    out = tmp_path / "summary.json"
-    cmd = [
+def bringup_command(traj_dir, out, timeout: float, *args) -> list[str]:
+    """The bringup writing its summary to ``out``, ending itself after ``timeout`` [s]."""
+    return [
         str(BRINGUP),
         "--trajectory-dir",
         str(traj_dir),
         "--json",
         str(out),
         "--timeout",
-        str(timeout - 20),
+        str(timeout),
         *args,
     ]
+
+
+def bringup(env, traj_dir, tmp_path, *args, timeout=240):
+    out = tmp_path / "summary.json"
+    cmd = bringup_command(traj_dir, out, timeout - 20, *args)
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     assert out.exists(), r.stdout[-3000:] + r.stderr[-3000:]
     s = json.loads(out.read_text())

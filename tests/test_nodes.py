@@ -13,7 +13,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rosutil import spin_until
+from rosutil import call, spin_until
 from sensor_msgs.msg import JointState
 
 from hopper_msgs.msg import ActuatorCommand, HopperParameters, HopState
@@ -173,15 +173,6 @@ def test_out_of_range_parameter_is_refused(ros_env, ros):
         assert set_target(0.25).successful
     finally:
         assert stop(mon) in (0, -2)
-
-
-def call(node, srv_type, name, req, timeout=15.0):
-    cli = node.create_client(srv_type, name)
-    assert cli.wait_for_service(timeout_sec=timeout), name
-    fut = cli.call_async(req)
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
-    assert fut.done(), name
-    return fut.result()
 
 
 PERTURB = "hopper_sim/perturb"

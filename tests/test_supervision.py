@@ -16,8 +16,11 @@ from pathlib import Path
 
 import pytest
 from conftest import HELPERS
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from bench_soak import children, role_of
 from rosutil import spin_until
-from test_graph import BRINGUP, assert_ok, bringup
+from test_graph import assert_ok, bringup, bringup_command
 from test_hardware import hardware_backend
 
 from hopper_ros.node_util import LOOP_DIED
@@ -117,21 +120,6 @@ def test_the_bringup_waits_for_a_slow_robot_and_names_a_dead_one(ros_env, ros):
     sup.stop()
 
 
-def children(pid: int) -> dict[int, str]:
-    """The child processes of ``pid``: pid -> command line."""
-    out = {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            if ppid == pid:
-                out[int(d.name)] = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
-        except (OSError, ValueError, IndexError):
-            continue
-    return out
-
-
 def test_a_killed_control_loop_host_leaves_zero_current_within_20_ms(
     ros_env, ros, traj_dir, tmp_path
 ):
@@ -149,26 +137,15 @@ def test_a_killed_control_loop_host_leaves_zero_current_within_20_ms(
         qos_events(),
     )
     out = tmp_path / "summary.json"
-    cmd = [
-        str(BRINGUP),
-        "--trajectory-dir",
-        str(traj_dir),
-        "--json",
-        str(out),
-        "--hops",
-        "100",
-        "--timeout",
-        "100",
-        *hardware_backend(),
-    ]
+    cmd = bringup_command(traj_dir, out, 100, "--hops", "100", *hardware_backend())
     p = subprocess.Popen(
         cmd, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
     try:
         # Hop 3's apex: the robot hops under the board's current.
         assert spin_until(ros, lambda: len(apexes) >= 3 or p.poll() is not None, 90)
-        hosts = [k for k, c in children(p.pid).items() if "composed" in c]
-        assert len(hosts) == 1, children(p.pid)
+        hosts = [k for k in children(p.pid) if role_of(k) == "composed"]
+        assert len(hosts) == 1, [(k, role_of(k)) for k in children(p.pid)]
         os.kill(hosts[0], signal.SIGKILL)
         _, err = p.communicate(timeout=60)
     finally:
