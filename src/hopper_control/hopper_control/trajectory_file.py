@@ -199,10 +199,11 @@ def _parse(path: Path, d, params: HopperParams | None, strict: bool) -> Trajecto
         raise TrajectoryFileError(f"{path}: not a {FORMAT} file")
     if int(d["version"]) != VERSION:
         raise TrajectoryFileError(f"{path}: version {int(d['version'])}, expected {VERSION}")
-    if str(d.get("content_hash", "")) != content_hash(d):
+    stored, actual = str(d.get("content_hash", "")), content_hash(d)
+    if stored != actual:
         raise TrajectoryFileError(
-            f"{path}: content hash {str(d.get('content_hash', ''))[:12]!s} does not match its "
-            f"content ({content_hash(d)[:12]}): the file was changed after it was written"
+            f"{path}: content hash {stored[:12]} does not match its content ({actual[:12]}): "
+            "the file was changed after it was written"
         )
     if params is not None and str(d["parameter_hash"]) != params.hash:
         msg = (

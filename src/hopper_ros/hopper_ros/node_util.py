@@ -260,11 +260,6 @@ def loop_died(node, death, safe_stop, pub_diag=None, what: str = "loop") -> None
     _STOP.append(1)
 
 
-def loop_death():
-    """The first loop thread death of this process, or None."""
-    return _DEATHS[0] if _DEATHS else None
-
-
 class PublishGuard:
     """Publishing from a loop thread: a sample the middleware refuses (``RCLError``, e.g.
     "cannot publish data" while a reliable subscriber is behind under load) is counted and the
@@ -347,6 +342,11 @@ def leave_safe(node) -> None:
             print(f"{node.get_name()}: leave_safe failed: {e}", file=sys.stderr, flush=True)
 
 
+def _prog() -> str:
+    """The executable's name, for messages."""
+    return Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+
+
 def check_command_line(args, usage: str) -> None:
     """Before anything starts: ``-h``/``--help`` prints ``usage`` and exits 0; an argument that
     is neither a ROS argument (after ``--ros-args``) nor known exits 2 with a message. Nothing
@@ -354,7 +354,7 @@ def check_command_line(args, usage: str) -> None:
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if args is None else args)
-    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    prog = _prog()
     try:
         user = [a for a in remove_ros_args(args=argv) if a != sys.argv[0]]
     except Exception as e:  # rcl refusing the ROS arguments
@@ -465,7 +465,7 @@ def run_nodes(factories, args=None, usage: str | None = None) -> None:
     the process's main: once the robot is safe, an alarm ends the process should the rest of
     its end stall (:func:`_arm_teardown_alarm`).
     ``usage``: the ``--help`` text (see :func:`check_command_line`)."""
-    prog = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "node"
+    prog = _prog()
     try:  # before anything of ROS parses the command line (rcl reads --params-file)
         files = read_params_files(args)
     except ValueError as e:

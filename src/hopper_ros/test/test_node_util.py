@@ -153,6 +153,6 @@ def test_a_loop_death_stops_the_spin_after_the_safe_stop(context, monkeypatch):
     try:
         death = ThreadDeath("control_loop", "RuntimeError: boom", "")
         node_util.loop_died(node, death, lambda: said.append("safe"))
-        assert said == ["safe"] and node_util._STOP and node_util.loop_death() is death
+        assert said == ["safe"] and node_util._STOP and node_util._DEATHS[0] is death
     finally:
         node.destroy_node()
