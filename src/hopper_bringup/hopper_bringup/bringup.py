@@ -72,7 +72,17 @@ def set_param(node, target_node: str, name: str, value: float) -> bool:
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", choices=("double", "single"), default="double")
-    ap.add_argument("--params", type=Path, help="YAML parameter file")
+    ap.add_argument(
+        "--params",
+        type=Path,
+        help="YAML parameter file: the model the estimator, controller and planner believe",
+    )
+    ap.add_argument(
+        "--robot-params",
+        type=Path,
+        help="YAML parameter file of the simulated robot (the simulator or the board emulator) "
+        "when it differs from --params: a robot whose model is wrong",
+    )
     ap.add_argument("--clearance", type=float, default=0.3, help="target foot clearance [m]")
     ap.add_argument("--initial-clearance", type=float, help="initial apex [m] (default: target)")
     ap.add_argument("--hops", type=int, default=20)
@@ -93,6 +103,13 @@ def parse_args(argv=None):
     ap.add_argument("--board-port", type=int, default=27000)
     ap.add_argument("--bridge-port", type=int, default=27001)
     ap.add_argument("--emulator-args", default="", help="extra hardware_emulator options")
+    ap.add_argument(
+        "--regulation",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the apex regulator: each stance's force scaled to hold the apex at the target "
+        "(--no-regulation: the paper's pure open-loop playback)",
+    )
     ap.add_argument("--pd", action="store_true", help="PD on y (kp, kd)")
     ap.add_argument("--kp", type=float, default=1000.0)
     ap.add_argument("--kd", type=float, default=60.0)
@@ -211,6 +228,8 @@ def options(a) -> GraphOptions:
     return GraphOptions(
         model=a.model,
         params=a.params,
+        robot_params=a.robot_params,
+        apex_regulation=a.regulation,
         clearance=a.clearance,
         initial_clearance=a.clearance if a.initial_clearance is None else a.initial_clearance,
         mode=a.mode,
@@ -248,6 +267,8 @@ def main(argv=None) -> int:
     switches = {int(h): float(c) for h, c in (s.split(":") for s in a.switch)}
     try:
         model = HopperModel(load_params(a.params) if a.params else default_params(a.model))
+        if a.robot_params:
+            load_params(a.robot_params)  # refused here, with the field, not in a node
     except ParameterError as e:
         print(f"bringup: {e}", file=sys.stderr)
         return 2

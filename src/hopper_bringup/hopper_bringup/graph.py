@@ -82,7 +82,8 @@ class GraphOptions:
     """What a user chooses; :func:`build_graph` turns it into processes."""
 
     model: str = "double"
-    params: Path | None = None  # YAML parameter file
+    params: Path | None = None  # YAML parameter file: the model the controllers believe
+    robot_params: Path | None = None  # the simulated robot's true parameters (None: params)
     clearance: float = 0.3  # [m] target
     initial_clearance: float = 0.3  # [m]
     mode: str = "lockstep"  # lockstep | realtime (the simulator backend)
@@ -94,6 +95,7 @@ class GraphOptions:
     truth_log: Path | None = None  # the emulator's true apexes
     board_summary: Path | None = None  # the emulator's counters at its end (JSON)
     key_file: Path | None = None  # the link key of the board and the bridge (None: insecure)
+    apex_regulation: bool = True  # the controller holds the apex at the target
     pd: bool = False
     kp: float = 1000.0
     kd: float = 60.0
@@ -132,7 +134,7 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             *("--seed", str(o.seed), "--period", str(o.control_period), "--hold-until-enabled"),
             *(["--truth-log", str(o.truth_log)] if o.truth_log else []),
             *(["--summary", str(o.board_summary)] if o.board_summary else []),
-            *(["--params", str(o.params)] if o.params else []),
+            *(["--params", str(o.robot_params or o.params)] if o.robot_params or o.params else []),
             *(["--key-file", str(o.key_file)] if o.key_file else ["--insecure"]),
             # The emulated board above the robot's host: a late board looks like a late robot.
             *(["--rt-priority", str(min(99, o.rt_priority + 10))] if o.rt_priority else []),
@@ -179,9 +181,12 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
         }
     if o.params:
         robot["parameter_file"] = str(o.params)
+    if o.robot_params and not hardware:  # the board emulator takes them above
+        robot["true_parameter_file"] = str(o.robot_params)
     specs.append(NodeSpec("robot", pkg, exe, robot, node_name=name, lifecycle=hardware))
     specs.append(NodeSpec("estimator", "hopper_control", "estimator_node", dict(common)))
     ctl = {"trajectory_dir": str(o.trajectory_dir), "clearance": o.clearance, **common}
+    ctl["apex_regulation"] = o.apex_regulation
     if o.controller_mode != "playback":
         ctl["mode"] = o.controller_mode
     if o.actuation_periods:

@@ -69,6 +69,17 @@ class ControllerConfig:
     # double-spring robot climbs back to its cycle (0.3 m: within 1 cm in about 20 hops).
     standing_restart: float = 0.5  # [s]
     zero_current: bool = False  # hold zero force (drop tests)
+    # Apex regulation: at each apex the stance force of the next hop is scaled by a factor that
+    # corrects the apex error (:func:`regulate_apex`); off, the stance is the pure playback.
+    apex_regulation: bool = False
+    apex_gain: float = 0.7  # proportional: fraction of the apex error corrected per hop
+    apex_integral_gain: float = 0.7  # integral: fraction of the error added per hop
+    scale_min: float = 0.5  # bounds of the stance force's scale (dimensionless); the upper
+    scale_max: float = 3.0  # one also keeps the stance's peak within the motor's peak force
+    # A hop whose mover comes this close [m] to the lower end of its travel leaves no stroke
+    # for a larger force: its regulator only lowers the force (a stronger stance there drives
+    # the mover into the end of its travel, and the plastic impact loses the hop).
+    stroke_room: float = 0.01
 
 
 class PlaybackController:
@@ -90,14 +101,17 @@ class PlaybackController:
         self._last_state: float | None = None  # wall time of the newest state [s]
         self._restart = 0.0  # [s] time since touchdown at which the profile restarted
         self.stopped = False  # a safe stop is in force (until the next state)
+        self.scale = 1.0  # the apex regulator's factor on the stance force
+        self._integral = 0.0  # its integral part (scale - 1 at zero error)
         self._set_actuated_end()
 
     def _set_actuated_end(self):
         """Time since touchdown where the actuated stance part of the profile ends, and
         whether the mover is locked in the flight before touchdown."""
         if self.traj is None:
-            self.actuated_end = 0.0
+            self.actuated_end = self.stance_end = 0.0
             self.locked_before_touchdown = False
+            self.per_metre, self.scale_max = 0.0, 1.0
             return
         hop = self.traj.hop
         k = hop.touchdown_phase
@@ -110,14 +124,34 @@ class PlaybackController:
             if not p.domain.stance:
                 break
         self.actuated_end = t
+        self.stance_end = sum(p.duration for p in hop.phases[k:][: _stance_count(hop.phases[k:])])
+        self.per_metre = scale_per_metre(self.traj, self.stance_end, self.limits.params)
+        # the largest scale the motor can play: the stance's peak force at the peak limit
+        peak = float(abs(self.traj.u[self.traj.tau < self.stance_end]).max(initial=0.0))
+        self.scale_max = min(self.cfg.scale_max, self.limits.f_peak / peak if peak else 1.0)
+        room = self.limits.params.y_stroke - float(self.traj.y_ref.max())  # [m]
+        if room < self.cfg.stroke_room:
+            self.scale_max = min(self.scale_max, 1.0)
 
     def switch_at_next_apex(self, trajectory: TrajectoryFile):
         self._pending = trajectory
 
-    def on_apex(self):
+    def on_apex(self, clearance: float = math.nan):
+        """At an apex of foot ``clearance`` [m] (NaN: not known): the regulator sets the scale
+        of the next stance from the error against the target of the hop that made this apex,
+        then a pending trajectory takes over."""
+        c = self.cfg
+        if c.apex_regulation and self.traj is not None:
+            self.scale, self._integral = regulate_apex(
+                clearance - self.traj.clearance, self._integral, c.apex_gain,
+                c.apex_integral_gain, self.per_metre, c.scale_min, self.scale_max,
+            )  # fmt: skip
+        elif not c.apex_regulation:
+            self.scale, self._integral = 1.0, 0.0
         if self._pending is not None:
             self.traj, self._pending = self._pending, None
             self._set_actuated_end()
+            self.scale = min(max(self.scale, c.scale_min), self.scale_max)
 
     @property
     def target_clearance(self) -> float:
@@ -171,6 +205,7 @@ class PlaybackController:
         return (
             tr.step, tr.u, tr.y_ref, tr.yd_ref, tr.duration, tr.hold_force,
             self.actuated_end, c.kp, c.kd, c.lock_pulse_force, c.lock_pulse_duration,
+            self.stance_end, self.scale,
         )  # fmt: skip
 
     def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
@@ -191,6 +226,25 @@ class PlaybackController:
         return self.limits.limited(f)
 
 
+def _stance_count(phases) -> int:
+    """How many phases from the first are stance phases in a row."""
+    n = 0
+    while n < len(phases) and phases[n].domain.stance:
+        n += 1
+    return n
+
+
+def scale_per_metre(traj: TrajectoryFile, stance_end: float, params) -> float:
+    """[1/m] The change of the stance force's scale that raises the next apex by a metre, to
+    first order in energy: the scaled stance adds its motor work W = ∫ u ẏ dτ (over the stance,
+    on the optimal hop) times the change, and a metre of apex is the robot's weight M g times
+    a metre. NaN-free: 0 when the stance does no positive work (nothing to scale)."""
+    m = traj.tau < stance_end
+    work = float((traj.u[m] * traj.yd_ref[m]).sum() * traj.step)  # [J]
+    weight = (params.m_body + params.m_mover + params.m_foot) * params.g  # [N]
+    return weight / work if work > 0.0 else 0.0
+
+
 def _interp(tau: float, step: float, values) -> float:
     """Linear interpolation on the profile's uniform grid (``np.interp`` without its call
     overhead: one period of the control loop calls it up to three times)."""
@@ -209,6 +263,27 @@ def _interp(tau: float, step: float, values) -> float:
 _NONE, _PLAYBACK, _FEEDBACK, _LOCK, _HOLD, _SAFE = 0, 1, 2, 3, 4, 5
 
 
+def regulate_apex(error, integral, gain, integral_gain, per_metre, scale_min, scale_max):
+    """``(scale, integral)``: the apex regulator's force scale for the next stance, after an
+    apex ``error`` [m] above its target. ``per_metre`` [1/m] is the change of the scale that
+    raises the apex by a metre (:func:`scale_per_metre`), ``gain`` and ``integral_gain`` the
+    fractions of the error that the proportional and the integral part correct per hop
+    (dimensionless). The scale stays in [scale_min, scale_max]; the integral stops at the
+    bounds (no wind-up). A NaN error leaves both unchanged."""
+    if not math.isfinite(error):
+        return min(max(1.0 + integral, scale_min), scale_max), integral
+    x = -error * per_metre
+    integral = integral + integral_gain * x
+    scale = 1.0 + gain * x + integral
+    if scale > scale_max:
+        integral -= scale - scale_max
+        scale = scale_max
+    elif scale < scale_min:
+        integral += scale_min - scale
+        scale = scale_min
+    return scale, integral
+
+
 def since_restart(tau, stance, restart, duration, standing_restart):
     """``(tau, restart)``: ``tau`` [s] counted from the latest restart of a standing robot (a
     new touchdown, a smaller ``tau``, ends the restart); in stance ``standing_restart`` [s]
@@ -223,6 +298,7 @@ def since_restart(tau, stance, restart, duration, standing_restart):
 def playback_command(
     tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown,
     step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd, lock_force, lock_duration,
+    stance_end, scale,
 ):  # fmt: skip
     """``(feedforward, feedback, source)`` [N, N, Source] for the period the command acts in
     (:meth:`PlaybackController.command`): the acting interval [delay, delay + period] from the
@@ -237,30 +313,30 @@ def playback_command(
         if start >= 0.0:
             return profile_command(
                 start + 0.5 * period, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-                actuated_end, kp, kd, lock_force, lock_duration,
+                actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
             )  # fmt: skip
         flight = -start  # [s] of the interval before the touchdown
         ff_new, fb_new, src_new = profile_command(
             0.5 * (period - flight), y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-            actuated_end, kp, kd, lock_force, lock_duration,
+            actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
         )  # fmt: skip
         if locked_before_touchdown:
             return (1.0 - flight / period) * ff_new, fb_new, src_new
         ff_old, _fb, _src = profile_command(
             tau + delay + 0.5 * flight, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-            actuated_end, kp, kd, lock_force, lock_duration,
+            actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
         )  # fmt: skip
         w = flight / period
         return w * ff_old + (1.0 - w) * ff_new, 0.0, _PLAYBACK
     return profile_command(
         tau + ahead, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp,
-        kd, lock_force, lock_duration,
+        kd, lock_force, lock_duration, stance_end, scale,
     )  # fmt: skip
 
 
 def profile_command(
     tau, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd,
-    lock_force, lock_duration,
+    lock_force, lock_duration, stance_end, scale,
 ):  # fmt: skip
     """``(feedforward, feedback, source)`` of the profile at ``tau`` [s] since touchdown (the
     hold outside the profile); ``ahead`` [s] separates the sample from ``tau``. PD acts on the
@@ -275,6 +351,8 @@ def profile_command(
         ff = float(u[len(u) - 1])
         return ff, 0.0, (_HOLD if ff else _NONE)
     ff = _interp(tau, step, u)
+    if tau < stance_end:  # the apex regulator's correction of this stance
+        ff *= scale
     source = _PLAYBACK
     if lock_force and actuated_end <= tau < actuated_end + lock_duration:
         ff = -abs(lock_force)

@@ -10,7 +10,9 @@ Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped w
 Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; the node
   never optimizes), clearance [m] (the target: settable at run time, switches at the next apex
   if its file exists; a trajectory loaded by the service sets it to the file's), kp [N/m],
-  kd [N s/m] (PD on y, settable), lock_pulse_force [N],
+  kd [N s/m] (PD on y, settable), apex_regulation (settable: the stance force scaled at each
+  apex to hold the apex at the target), apex_gain, apex_integral_gain (settable), scale_min,
+  scale_max (the scale's bounds), lock_pulse_force [N],
   lock_pulse_duration [s], hop_state_timeout [s] (no hop_state for longer: motor disabled),
   control_period [s], mode (playback | zero: zero current, for drop tests).
 Services:   ~/load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
@@ -73,7 +75,46 @@ class ControllerNode(Node):
         self.clearance = declare(
             self, "clearance", 0.3, "target foot clearance [m]", (0.05, 0.6), read_only=False
         )
+        base = ControllerConfig()
         self.cfg = ControllerConfig(
+            apex_regulation=declare(
+                self,
+                "apex_regulation",
+                base.apex_regulation,
+                "scale each stance's force to hold the apex at the target (false: the paper's "
+                "pure playback)",
+                read_only=False,
+            ),
+            apex_gain=declare(
+                self,
+                "apex_gain",
+                base.apex_gain,
+                "apex regulator: fraction of the apex error corrected per hop",
+                (0.0, 2.0),
+                read_only=False,
+            ),
+            apex_integral_gain=declare(
+                self,
+                "apex_integral_gain",
+                base.apex_integral_gain,
+                "apex regulator: fraction of the apex error integrated per hop",
+                (0.0, 2.0),
+                read_only=False,
+            ),
+            scale_min=declare(
+                self,
+                "scale_min",
+                base.scale_min,
+                "smallest scale of the stance force",
+                (0.1, 1.0),
+            ),
+            scale_max=declare(
+                self,
+                "scale_max",
+                base.scale_max,
+                "largest scale of the stance force (the motor's peak force bounds it too)",
+                (1.0, 10.0),
+            ),
             kp=declare(self, "kp", 0.0, "PD on y: stiffness [N/m]", (0.0, 1e5), read_only=False),
             kd=declare(self, "kd", 0.0, "PD on y: damping [N s/m]", (0.0, 1e4), read_only=False),
             lock_pulse_force=declare(self, "lock_pulse_force", 0.0, "lock pulse [N]", (0.0, 450.0)),
@@ -160,8 +201,10 @@ class ControllerNode(Node):
                 self.get_logger().info(f"target {p.value} m from the next apex")
             elif p.name == "clearance":
                 self.clearance = float(p.value)
-            elif p.name in ("kp", "kd"):
+            elif p.name in ("kp", "kd", "apex_gain", "apex_integral_gain"):
                 setattr(self.cfg, p.name, float(p.value))
+            elif p.name == "apex_regulation":
+                self.cfg.apex_regulation = bool(p.value)
         return SetParametersResult(successful=True)
 
     def _set_clearance(self, clearance: float):
@@ -199,7 +242,7 @@ class ControllerNode(Node):
     def on_event(self, msg: HopEvent):
         if msg.event == HopEvent.APEX and self.ctl is not None:
             before = self.ctl.traj
-            self.ctl.on_apex()
+            self.ctl.on_apex(msg.state.foot_height)
             self.counts["switches"] += int(self.ctl.traj is not before)
 
     def on_state(self, msg: HopState):
@@ -240,6 +283,7 @@ class ControllerNode(Node):
         values["target_clearance"] = f"{self.clearance:.3f}"
         if ctl is not None and ctl.traj is not None:
             values["clearance"] = f"{ctl.traj.clearance:.3f}"
+            values["stance_force_scale"] = f"{ctl.scale:.4f}" if self.cfg.apex_regulation else "off"
         stopped = ctl is not None and ctl.stopped
         if self.refusal:
             level, msg = DiagnosticStatus.ERROR, f"motor disabled: {self.refusal}"

@@ -26,8 +26,8 @@ class ControlChain:
         out, repeated = self.estimator.update(t, pos, vel, u)
         if not repeated:
             for kind, _a, _b in out.events:
-                if kind == "apex":  # a pending target takes effect at the apex
-                    self.controller.on_apex()
+                if kind == "apex":  # the regulator's hop, then a pending target
+                    self.controller.on_apex(out.foot_height)
         cmd = self.controller.command(
             out.time_since_touchdown,
             out.x[1],

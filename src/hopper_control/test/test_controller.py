@@ -178,3 +178,94 @@ def test_a_robot_standing_past_the_profile_restarts_it():
     # Within the profile's end plus the wait nothing restarts.
     late = c.command(tr.duration + 0.2, 0.0, 0.0, stance=True)
     assert late.source == Source.HOLD
+
+
+# -- the apex regulator ----------------------------------------------------------------------
+def test_the_regulator_corrects_the_apex_error_in_energy_and_integrates_it():
+    """Zero error keeps the scale; a low apex raises the next stance's scale by the gains'
+    share of the error in units of the stance work; the integral keeps what it learnt."""
+    from hopper_control.controller import regulate_apex
+
+    per = 7.0  # [1/m]
+    assert regulate_apex(0.0, 0.0, 0.7, 0.7, per, 0.5, 3.0) == (1.0, 0.0)
+    s, i = regulate_apex(-0.01, 0.0, 0.7, 0.7, per, 0.5, 3.0)  # 1 cm low
+    assert i == pytest.approx(0.7 * 0.07) and s == pytest.approx(1.0 + 1.4 * 0.07)
+    s2, i2 = regulate_apex(0.0, i, 0.7, 0.7, per, 0.5, 3.0)  # on target: the integral stays
+    assert i2 == i and s2 == pytest.approx(1.0 + i)
+    s3, i3 = regulate_apex(math.nan, i, 0.7, 0.7, per, 0.5, 3.0)  # no apex measured
+    assert (s3, i3) == (s2, i)
+
+
+def test_the_regulator_stays_within_its_bounds_without_wind_up():
+    from hopper_control.controller import regulate_apex
+
+    s, i = 1.0, 0.0
+    for _ in range(50):  # a robot that never reaches its target
+        s, i = regulate_apex(-0.2, i, 0.7, 0.7, 7.0, 0.5, 1.6)
+    assert s == 1.6 and i <= 0.6 + 1e-12
+    s, i = regulate_apex(0.0, i, 0.7, 0.7, 7.0, 0.5, 1.6)  # on target: leaves the bound at once
+    assert s <= 1.6
+    for _ in range(50):
+        s, i = regulate_apex(0.5, i, 0.7, 0.7, 7.0, 0.5, 1.6)
+    assert s == 0.5 and i >= -0.5 - 1e-12
+
+
+def pushing() -> TrajectoryFile:
+    """The synthetic hop with a mover that moves with the force (positive stance work)."""
+    tr = trajectory()
+    tr.y_ref = 0.01 * (1 - np.cos(np.pi * np.minimum(tr.tau, STANCE) / STANCE))
+    tr.yd_ref = np.gradient(tr.y_ref, STEP)
+    return tr
+
+
+def regulated(tr=None, **cfg) -> PlaybackController:
+    cc = ControllerConfig(period=0.0, apex_regulation=True, **cfg)
+    return PlaybackController(tr or pushing(), ActuatorLimits(P, thermal=False), cc)
+
+
+def test_the_scale_acts_on_the_stance_force_only_and_from_the_apex():
+    c = regulated()
+    base = c.command(STANCE / 2, 0, 0).force
+    hold = c.command(0.2, 0, 0).force
+    c.on_apex(0.29)  # 1 cm low
+    assert c.scale > 1.0
+    assert c.command(STANCE / 2, 0, 0).force == pytest.approx(c.scale * base)
+    assert c.command(0.2, 0, 0).force == hold  # the flight's hold is not the stance's work
+    # the stance's work on the profile sets the scale per metre: M g / W
+    tr = c.traj
+    m = tr.tau < c.stance_end
+    assert c.stance_end == pytest.approx(STANCE + 0.001)  # the stance phases from touchdown
+    work = float((tr.u[m] * tr.yd_ref[m]).sum() * tr.step)
+    assert c.per_metre == pytest.approx((P.m_body + P.m_mover + P.m_foot) * P.g / work)
+    off = PlaybackController(pushing(), ActuatorLimits(P, thermal=False), ControllerConfig())
+    off.on_apex(0.29)
+    assert off.scale == 1.0
+
+
+def test_the_scale_keeps_the_stance_within_the_motors_peak_and_the_strokes_room():
+    c = regulated()
+    assert c.scale_max == pytest.approx(min(3.0, P.f_peak / 100.0))
+    for _ in range(30):
+        c.on_apex(0.0)  # no hop at all
+    assert c.scale == c.scale_max
+    assert abs(c.command(STANCE / 2, 0, 0).force) <= P.f_peak
+    # a hop that takes the mover within stroke_room of the end of its travel: only lower
+    tr = pushing()
+    tr.y_ref = tr.y_ref * (P.y_stroke - 0.005) / tr.y_ref.max()
+    near = regulated(tr)
+    assert near.scale_max == 1.0
+    near.on_apex(0.2)
+    assert near.scale == 1.0
+    near.on_apex(0.4)
+    assert near.scale < 1.0
+
+
+def test_a_switched_target_counts_the_apex_against_the_hop_that_made_it():
+    """The apex where a new target takes over was made by the old hop: its error is taken
+    against the old target (else every switch would kick the scale by the step)."""
+    c = regulated()
+    c.switch_at_next_apex(trajectory(clearance=0.4, amplitude=200.0))
+    c.on_apex(0.3)  # on the old target
+    assert c.traj.clearance == 0.4 and c.scale == 1.0
+    c.on_apex(0.38)  # 2 cm below the new one
+    assert c.scale > 1.0

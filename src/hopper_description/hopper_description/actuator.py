@@ -61,6 +61,7 @@ class ActuatorLimits:
     """
 
     def __init__(self, params: HopperParams, thermal: bool = True):
+        self.params = params
         self.f_peak = float(params.f_peak)
         self.thermal = (
             ThermalModel(params.f_peak, params.f_continuous, params.motor_thermal_tau)

@@ -45,6 +45,7 @@ _interp = _compiled(_law._interp)
 _profile_command = _compiled(_law.profile_command, _interp=_interp)
 _playback_command = _compiled(_law.playback_command, profile_command=_profile_command)
 _since_restart = _compiled(_law.since_restart)
+_regulate_apex = _compiled(_law.regulate_apex)
 _predicted_touchdown = _compiled(_est.predicted_touchdown)
 _touchdown_time = _compiled(_est.touchdown_time)
 
@@ -53,10 +54,13 @@ HOPPING, NO_APEX, STALLED = 0, 1, 2
 STANCE = (3, 4, 6)  # Domain values of the stance domains
 
 
-@njit(parallel=True)
-def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, apex_out, status):
-    (step, u, y_ref, yd_ref, duration, hold, actuated_end, tau_apex, locked_before) = prof
+@njit(parallel=True, cache=True)
+def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops, apex_out, status):
+    (step, u, y_ref, yd_ref, duration, hold, actuated_end, stance_end, tau_apex, locked_before) = (
+        prof
+    )
     (kp, kd, period, f_peak, standing_restart, max_flight, delay_known, min_flight) = cfg
+    (regulated, target, gain, integral_gain, per_metre, scale_min, scale_max, scale0) = reg
     N = len(seeds)
     for n in prange(N):
         # numba's per-thread generator, seeded per robot: a robot's noise does not depend on
@@ -92,6 +96,8 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
         applied = 0.0
         hops = 0
         last_apex = 0.0
+        scale, integral = scale0, 0.0
+        apex_seen = False  # an apex in the period that just ended: the regulator acts now
         k = 0
         status[n] = HOPPING
         while hops < n_hops:
@@ -118,10 +124,15 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
                         acc += ahead_rows[dom - 1, j, i] * xm[i]
                     ahead[j] = acc
                 ttd = _predicted_touchdown(ahead, gap, period)
+            if apex_seen and regulated:  # the clearance as sampled just after the apex
+                scale, integral = _regulate_apex(
+                    gap - target, integral, gain, integral_gain, per_metre, scale_min, scale_max
+                )
+            apex_seen = False
             tau, restart = _since_restart(t - t_td, stance, restart, duration, standing_restart)
             ff, fb, _src = _playback_command(
                 tau, xm[1], xm[4], ttd, ctrl_delay, period, locked_before, step, u, y_ref,
-                yd_ref, duration, hold, actuated_end, kp, kd, 0.0, 0.0,
+                yd_ref, duration, hold, actuated_end, kp, kd, 0.0, 0.0, stance_end, scale,
             )  # fmt: skip
             f = ff + fb
             f = max(-f_peak, min(f_peak, f)) if math.isfinite(f) else 0.0
@@ -143,6 +154,7 @@ def _run(tbs, hots, prof, cfg, ahead_rows, x0, noise, delays, seeds, n_hops, ape
                     apex_out[n, hops] = foot[0] * q0 + foot[1] * q1 + foot[2] * q2 + foot0
                     hops += 1
                     last_apex = ev_f[e, 0]
+                    apex_seen = True
             if s != kernel.OK:
                 status[n] = STALLED
                 break
@@ -165,13 +177,19 @@ def run_loops(
     x0=None,
     max_time_per_hop: float = 3.0,
     traj_params=None,
+    regulated: bool = False,
+    scale: float = 1.0,
+    controller=None,
 ):
     """Run each robot (its own parameter set, the same trajectory and gains) for ``hops``
     hops. ``delays`` [periods]: 0-3 per robot or one for all; ``noise``: standard deviations of
     the sampled positions [m] and velocities [m/s]; ``seeds``: of each robot's noise (default
     its index); ``delay_known``: the law evaluates the profile that far ahead (as the nodes are
-    configured); ``traj_params``: the nominal parameter set of the estimator's prediction
-    (default the first robot's); ``x0``: the start state (default the trajectory's apex).
+    configured); ``traj_params``: the nominal parameter set of the estimator's prediction and
+    of the controller (default the first robot's); ``x0``: the start state (default the
+    trajectory's apex); ``regulated``: the apex regulator on (its gains and bounds from
+    ``controller``, a :class:`~hopper_control.controller.ControllerConfig`, by default its
+    defaults), ``scale``: the stance force's scale of the first hop (the regulator's later).
 
     Returns ``(apex_clearance (N, hops) [m] (NaN where none), status (N,))``: status 0 hopped
     every hop, 1 no apex within ``max_time_per_hop`` [s], 2 events piled up at one instant."""
@@ -186,25 +204,30 @@ def run_loops(
     x = np.broadcast_to(np.asarray(traj.apex_state if x0 is None else x0, float), (N, 6)).copy()
     # the law's profile arguments as the controller itself gathers them (step, profiles,
     # duration, hold, end of the actuated part), and whether the mover is locked at touchdown
-    ctrl = _law.PlaybackController(traj, ActuatorLimits(models[0].params, thermal=False))
+    nominal = traj_params or models[0].params
+    cc = controller or _law.ControllerConfig()
+    ctrl = _law.PlaybackController(traj, ActuatorLimits(nominal, thermal=False), cc)
     step, u, y_ref, yd_ref, duration, hold, actuated_end = ctrl._profile[:7]
     prof = (
         float(step), np.ascontiguousarray(u, float), np.ascontiguousarray(y_ref, float),
         np.ascontiguousarray(yd_ref, float), float(duration), float(hold), float(actuated_end),
-        float(traj.tau_apex), bool(ctrl.locked_before_touchdown),
+        float(ctrl.stance_end), float(traj.tau_apex), bool(ctrl.locked_before_touchdown),
     )  # fmt: skip
-    f_peak = float(models[0].params.f_peak)
+    f_peak = float(models[0].params.f_peak)  # the robot's motor
     std = _law.ControllerConfig().standing_restart
     ecfg = _est.EstimatorConfig(period=period)
     cfg = (float(kp), float(kd), float(period), f_peak, float(std), float(max_time_per_hop),
            bool(delay_known), float(ecfg.min_flight))  # fmt: skip
     # The estimator's touchdown prediction, of the nominal model (the one the trajectory is
     # for): the foot's gap 1..J periods ahead in each flight domain, rows on the sample.
-    pe = _est.PhaseEstimator(HopperModel(traj_params or models[0].params), ecfg)
+    pe = _est.PhaseEstimator(HopperModel(nominal), ecfg)
     rows = np.zeros((6, ecfg.predict_periods, kernel.NX))
     for dom, r in pe._gap_ahead.items():
         rows[int(dom) - 1] = r
     apex = np.full((N, hops), np.nan)
     status = np.zeros(N, np.int64)
-    _run(tbs, hots, prof, cfg, rows, x, np.asarray(noise, float), d, seeds, hops, apex, status)
+    reg = (bool(regulated), float(traj.clearance), float(cc.apex_gain),
+           float(cc.apex_integral_gain), float(ctrl.per_metre), float(cc.scale_min),
+           float(ctrl.scale_max), float(scale))  # fmt: skip
+    _run(tbs, hots, prof, cfg, reg, rows, x, np.asarray(noise, float), d, seeds, hops, apex, status)
     return apex, status

@@ -51,7 +51,8 @@ class NodeLoop:
     there with the last touchdown ``tau_apex`` ago, as in the periodic hop. ``delay``: the
     actuation delay [periods] (0: lockstep); ``perturb_every``/``perturb_size`` kick the
     body height at every n-th apex by that much [m], alternating in sign (the simulator's
-    automatic perturbation)."""
+    automatic perturbation). ``believed``: the model of the estimator and the controller when
+    it is not the robot's (default ``model``: a robot whose model is right)."""
 
     def __init__(
         self,
@@ -66,8 +67,10 @@ class NodeLoop:
         controller: ControllerConfig | None = None,
         perturb_every: int = 0,
         perturb_size: float = 0.005,
+        believed: HopperModel | None = None,
     ):
         self.model = model
+        believed = believed or model
         cfg = controller or ControllerConfig()
         cfg = ControllerConfig(
             **{**cfg.__dict__, "kp": kp, "kd": kd, "period": period},
@@ -85,13 +88,14 @@ class NodeLoop:
         )
         x0 = traj.apex_state if x0 is None else np.asarray(x0, float)
         self.sim.sim.reset(x0.copy(), None, 0.0)
-        est = SampleEstimator(model, EstimatorConfig(period=period))
+        est = SampleEstimator(believed, EstimatorConfig(period=period))
         key = ((True,) * 3, (True,) * 3)
         est.warm(*key)
         est.est = est._built[key]
         est.est.reset(x0)
         est.est.t_touchdown = -traj.tau_apex
-        self.chain = ControlChain(est, PlaybackController(traj, ActuatorLimits(model.params), cfg))
+        limits = ActuatorLimits(believed.params)
+        self.chain = ControlChain(est, PlaybackController(traj, limits, cfg))
 
     def tau(self, t: float) -> float:
         td = self.chain.estimator.est.t_touchdown

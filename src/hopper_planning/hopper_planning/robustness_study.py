@@ -1,5 +1,6 @@
-"""Robustness Monte Carlo: the 0.3 m hop of both robots, open loop and with PD on y, under
-parameter error, sensor noise and actuation delay, 50 hops per sample.
+"""Robustness Monte Carlo: the 0.3 m hop of both robots, open loop, with PD on y, and with
+the apex regulator, under parameter error, sensor noise and actuation delay, 50 hops per
+sample.
 
 Each sample is a robot whose parameters differ from the set its trajectory was optimized for:
 every damping by a factor uniform in [0.5, 1.5], every stiffness in [0.9, 1.1], every mass in
@@ -22,16 +23,20 @@ import hashlib
 
 import numpy as np
 
-VERSION = "1"
+VERSION = "2"  # 2: the regulated control
 TARGET = 0.3  # [m]
 HOPS = 50
 DEFAULT_GRID = {
     "robot": ["double", "single"],
-    "control": ["open", "pd"],
-    "chunk": list(range(10)),
+    "control": ["open", "pd", "regulated"],
+    "chunk": list(range(40)),
     "samples": [250],
 }
 PD = {"kp": 1000.0, "kd": 60.0}  # [N/m, N s/m] on y (the reproduce command's gains)
+CONTROLS = ("open", "pd", "regulated")
+# The regulator acts on top of each robot's default loop: open loop for the double spring
+# (stable by itself), PD on y for the single (unstable without it).
+DEFAULT_LOOP = {"double": "open", "single": "pd"}
 ERRORS = {  # relative half-widths of the uniform parameter errors
     "c_b": 0.5, "c_p": 0.5, "c_s": 0.5,
     "k_p": 0.1, "k_s": 0.1,
@@ -75,15 +80,16 @@ def run_point(task: dict) -> dict:
 
     numba.set_num_threads(1)  # the study's workers are the parallelism
     robot, control, n = task["robot"], task["control"], int(task["samples"])
-    if control not in ("open", "pd"):
-        raise ValueError(f"control {control!r}: open or pd")
+    if control not in CONTROLS:
+        raise ValueError(f"control {control!r}: one of {', '.join(CONTROLS)}")
     model, traj = nominal(robot)
     rng = np.random.default_rng(seed_of(task))
     params = [sample_params(model.params, rng) for _ in range(n)]
     delays = rng.integers(0, 4, n)
     sc = SensorConfig()
     noise = (max(sc.pos_noise), max(sc.vel_noise))
-    gains = PD if control == "pd" else {"kp": 0.0, "kd": 0.0}
+    loop = DEFAULT_LOOP[robot] if control == "regulated" else control
+    gains = PD if loop == "pd" else {"kp": 0.0, "kd": 0.0}
     apex, status = run_loops(
         [HopperModel(p) for p in params],
         traj,
@@ -92,6 +98,7 @@ def run_point(task: dict) -> dict:
         seeds=rng.integers(0, 2**31, n),
         hops=HOPS,
         traj_params=model.params,
+        regulated=control == "regulated",
         **gains,
     )
     per = summarize(apex, status)

@@ -37,12 +37,17 @@ def test_the_compiled_law_is_the_controllers(trajs):
         ttd = rng.choice([math.nan, rng.uniform(0, 0.01)])
         delay, locked = rng.integers(0, 4) * 1e-3, bool(rng.integers(0, 2))
         kp, kd = rng.choice([0.0, 1000.0]), rng.choice([0.0, 60.0])
-        args = (tau, y, yd, ttd, delay, 1e-3, locked, *prof[:7], kp, kd, 20.0, 0.01)
+        scale = rng.choice([1.0, rng.uniform(0.5, 3.0)])
+        args = (tau, y, yd, ttd, delay, 1e-3, locked, *prof[:7], kp, kd, 20.0, 0.01,
+                ctrl.stance_end, scale)  # fmt: skip
         assert batch_loop._playback_command(*args) == pytest.approx(
             law.playback_command(*args), abs=1e-12
         )
         r = (tau, bool(rng.integers(0, 2)), rng.uniform(0, 1), tf.duration, 0.5)
         assert batch_loop._since_restart(*r) == pytest.approx(law.since_restart(*r), nan_ok=True)
+        g = (rng.choice([math.nan, rng.uniform(-0.1, 0.1)]), rng.uniform(-0.5, 0.5),
+             rng.uniform(0, 1), rng.uniform(0, 1), ctrl.per_metre, 0.5, ctrl.scale_max)  # fmt: skip
+        assert batch_loop._regulate_apex(*g) == pytest.approx(law.regulate_apex(*g))
     ahead = np.array([0.02, 0.01, -0.005, -0.02])
     assert batch_loop._predicted_touchdown(ahead, 0.03, 1e-3) == est.predicted_touchdown(
         ahead, 0.03, 1e-3
@@ -86,3 +91,32 @@ def test_eigenvalue_estimate_of_a_known_transient():
         apex = 0.3 + 0.01 * lam ** np.arange(30)
         assert robustness_study.eigen_estimate(apex) == pytest.approx(abs(lam), abs=1e-9)
     assert math.isnan(robustness_study.eigen_estimate(np.full(30, 0.3)))
+
+
+def mismatched(model):
+    """The robot of the graph's mismatch tests: every damping ×1.5, the series spring ×0.9."""
+    p = model.params
+    return HopperModel(
+        p.replace(c_b=1.5 * p.c_b, c_p=1.5 * p.c_p, c_s=1.5 * p.c_s, k_s=0.9 * p.k_s)
+    )
+
+
+def test_the_regulator_holds_the_apex_of_a_robot_whose_model_is_wrong(trajs):
+    """The chain the nodes run (estimator, controller, simulator core), noise-free: the
+    mismatched double spring settles 7 cm low open loop and within 2 mm from hop 15 with the
+    regulator; the compiled batch loop runs the same regulator to the same apexes."""
+    model, tf = trajs["double"]
+    robot = mismatched(model)
+    on = law.ControllerConfig(apex_regulation=True)
+    nl = NodeLoop(robot, tf, believed=model, controller=on)
+    ref = np.array([robot.foot_height(nl.next_apex().x[:3]) for _ in range(30)])
+    assert np.abs(ref[14:] - 0.3).max() < 2e-3, ref
+    scale = nl.chain.controller.scale
+    assert 1.3 < scale < nl.chain.controller.scale_max  # the mismatch needs a stronger stance
+    apex, status = batch_loop.run_loops(
+        [robot], tf, hops=30, regulated=True, traj_params=model.params
+    )
+    assert status[0] == 0
+    np.testing.assert_allclose(apex[0], ref, atol=2e-4)
+    open_loop, _ = batch_loop.run_loops([robot], tf, hops=30, traj_params=model.params)
+    assert open_loop[0, -1] < 0.3 - 0.05  # what the regulator corrects

@@ -23,7 +23,8 @@ Services (under the node's name, e.g. /hopper_sim/reset):
 Time: in lockstep every stamp is simulated time, published on /clock (the other nodes run with
 use_sim_time:=true); in real time (the default by hand, like the hardware bridge) every stamp
 is system time: the start's system time plus the simulated time, and there is no /clock.
-Parameters (read-only after start unless noted): model, parameter_file, every field of the
+Parameters (read-only after start unless noted): model, parameter_file, true_parameter_file
+(the robot simulated when it is not the published one), every field of the
 robot's parameter table (m_body, k_s, ...: a robot YAML as --params-file), mode (lockstep |
 realtime), control_period [s], initial_clearance [m], sensor_set (full | no_spring |
 positions), noise_scale, quantize, seed, watchdog_timeout [s] (realtime), resend_timeout [s]
@@ -83,6 +84,13 @@ class SimulatorNode(Node):
         )
         model = declare(self, "model", "double", "shipped parameter set", ["double", "single"])
         p_file = declare(self, "parameter_file", "", "YAML parameter file (overrides model)")
+        true_file = declare(
+            self,
+            "true_parameter_file",
+            "",
+            "YAML parameter file of the robot simulated, when it differs from the one published "
+            "on robot_parameters (the model the estimator and controller believe); '': the same",
+        )
         self.mode = declare(
             self, "mode", "realtime", "lockstep | realtime", ["lockstep", "realtime"]
         )
@@ -122,8 +130,13 @@ class SimulatorNode(Node):
         except ParameterError as e:
             self.get_logger().fatal(str(e))
             raise
+        try:
+            truth = load_params(true_file) if true_file else params
+        except ParameterError as e:
+            self.get_logger().fatal(f"true_parameter_file: {e}")
+            raise
         refuse_sim_time_in_real_time(self, self.mode == "realtime")
-        self.core = SimulatorCore(params, cfg)
+        self.core = SimulatorCore(truth, cfg)
         # Stamps = epoch + simulated time: system time in real time, /clock time in lockstep.
         self.epoch = 0.0 if self.mode == "lockstep" else time.time()
         self.chain = chain  # a control chain answering every sample in this process, or None
