@@ -60,6 +60,8 @@ class ChainStep:
             out, repeated, stamp, u, cmd = pending
             self.estimator.publish_estimate(out, repeated, stamp, u)
             self.controller.publish_command(cmd, stamp)
+            if not repeated and any(kind == "apex" for kind, _a, _b in out.events):
+                self.controller.publish_regulation(stamp, out.hop_index)
 
 
 def make_robot(cls, made: dict, params: dict):

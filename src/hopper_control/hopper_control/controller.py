@@ -43,6 +43,18 @@ class Command:
     enabled: bool = True  # False: driver disabled (zero current)
 
 
+@dataclass
+class Regulation:
+    """What the apex regulator did at an apex (:meth:`PlaybackController.on_apex`)."""
+
+    apex_clearance: float  # [m] measured
+    target_clearance: float  # [m] of the hop that made the apex
+    integral_before: float  # the integral part before the apex (dimensionless)
+    integral: float  # after it
+    scale: float  # of the next stance's force (dimensionless)
+    active: bool  # False: the stance plays unscaled
+
+
 SAFE_STOP = Command(0.0, 0.0, 0.0, Source.SAFE, enabled=False)
 # The answer to a sample when nothing may play (no trajectory for this robot): zero force,
 # driver disabled, and an answer (a lockstep simulator steps on it; a safe stop it would not).
@@ -72,13 +84,17 @@ class ControllerConfig:
     # Apex regulation: at each apex the stance force of the next hop is scaled by a factor that
     # corrects the apex error (:func:`regulate_apex`); off, the stance is the pure playback.
     apex_regulation: bool = False
-    apex_gain: float = 0.7  # proportional: fraction of the apex error corrected per hop
+    apex_gain: float = 1.0  # proportional: fraction of the apex error corrected per hop
     apex_integral_gain: float = 0.7  # integral: fraction of the error added per hop
     scale_min: float = 0.5  # bounds of the stance force's scale (dimensionless); the upper
     scale_max: float = 3.0  # one also keeps the stance's peak within the motor's peak force
-    # A hop whose mover comes this close [m] to the lower end of its travel leaves no stroke
-    # for a larger force: its regulator only lowers the force (a stronger stance there drives
-    # the mover into the end of its travel, and the plastic impact loses the hop).
+    # After a switch to another hop its first apexes are its transient from the old apex: the
+    # integral part leaves them out (integrated, a transient winds it up into an overshoot).
+    switch_transient_hops: int = 1
+    # A hop whose mover comes this close [m] to the lower end of its travel leaves no room to
+    # regulate: the stance is played as it is (a stronger stance drives the mover into the
+    # end of its travel, and the plastic impact loses the hop; a weaker one changes the
+    # mover's flight, which the PD tracks, enough to lose some robots' hops).
     stroke_room: float = 0.01
 
 
@@ -103,6 +119,8 @@ class PlaybackController:
         self.stopped = False  # a safe stop is in force (until the next state)
         self.scale = 1.0  # the apex regulator's factor on the stance force
         self._integral = 0.0  # its integral part (scale - 1 at zero error)
+        self.last_regulation: Regulation | None = None
+        self._settling = 0  # apexes left of a new hop's transient
         self._set_actuated_end()
 
     def _set_actuated_end(self):
@@ -111,7 +129,7 @@ class PlaybackController:
         if self.traj is None:
             self.actuated_end = self.stance_end = 0.0
             self.locked_before_touchdown = False
-            self.per_metre, self.scale_max = 0.0, 1.0
+            self.per_metre, self.scale_max, self.regulable = 0.0, 1.0, False
             return
         hop = self.traj.hop
         k = hop.touchdown_phase
@@ -130,28 +148,40 @@ class PlaybackController:
         peak = float(abs(self.traj.u[self.traj.tau < self.stance_end]).max(initial=0.0))
         self.scale_max = min(self.cfg.scale_max, self.limits.f_peak / peak if peak else 1.0)
         room = self.limits.params.y_stroke - float(self.traj.y_ref.max())  # [m]
-        if room < self.cfg.stroke_room:
-            self.scale_max = min(self.scale_max, 1.0)
+        self.regulable = room >= self.cfg.stroke_room and self.per_metre > 0.0
 
     def switch_at_next_apex(self, trajectory: TrajectoryFile):
         self._pending = trajectory
 
     def on_apex(self, clearance: float = math.nan):
-        """At an apex of foot ``clearance`` [m] (NaN: not known): the regulator sets the scale
-        of the next stance from the error against the target of the hop that made this apex,
-        then a pending trajectory takes over."""
+        """At an apex of foot ``clearance`` [m] (NaN: not known): a pending trajectory takes
+        over, then the regulator sets the scale of the next stance from the apex error.
+
+        At a switch the error is taken against the new target (the new hop starts from the
+        old one's apex: the proportional part lifts or lowers its first stance toward the
+        new height), and the integral part leaves out the switch apex and the next
+        ``switch_transient_hops`` (they are the new hop's transient, not the robot's model
+        error; integrated, they wind it up into an overshoot)."""
         c = self.cfg
-        if c.apex_regulation and self.traj is not None:
-            self.scale, self._integral = regulate_apex(
-                clearance - self.traj.clearance, self._integral, c.apex_gain,
-                c.apex_integral_gain, self.per_metre, c.scale_min, self.scale_max,
-            )  # fmt: skip
-        elif not c.apex_regulation:
-            self.scale, self._integral = 1.0, 0.0
+        before = self._integral
         if self._pending is not None:
             self.traj, self._pending = self._pending, None
             self._set_actuated_end()
-            self.scale = min(max(self.scale, c.scale_min), self.scale_max)
+            self._settling = c.switch_transient_hops + 1
+        target = self.traj.clearance if self.traj is not None else math.nan
+        active = bool(c.apex_regulation and self.regulable)
+        if active:
+            ki = c.apex_integral_gain if self._settling <= 0 else 0.0
+            self._settling -= 1
+            self.scale, self._integral = regulate_apex(
+                clearance - target, self._integral, c.apex_gain, ki, self.per_metre,
+                c.scale_min, self.scale_max,
+            )  # fmt: skip
+        else:
+            self.scale, self._integral = 1.0, 0.0
+        self.last_regulation = Regulation(
+            clearance, target, before, self._integral, self.scale, active
+        )
 
     @property
     def target_clearance(self) -> float:
@@ -241,7 +271,7 @@ def scale_per_metre(traj: TrajectoryFile, stance_end: float, params) -> float:
     a metre. NaN-free: 0 when the stance does no positive work (nothing to scale)."""
     m = traj.tau < stance_end
     work = float((traj.u[m] * traj.yd_ref[m]).sum() * traj.step)  # [J]
-    weight = (params.m_body + params.m_mover + params.m_foot) * params.g  # [N]
+    weight = params.m_total * params.g  # [N]
     return weight / work if work > 0.0 else 0.0
 
 
@@ -268,19 +298,14 @@ def regulate_apex(error, integral, gain, integral_gain, per_metre, scale_min, sc
     apex ``error`` [m] above its target. ``per_metre`` [1/m] is the change of the scale that
     raises the apex by a metre (:func:`scale_per_metre`), ``gain`` and ``integral_gain`` the
     fractions of the error that the proportional and the integral part correct per hop
-    (dimensionless). The scale stays in [scale_min, scale_max]; the integral stops at the
-    bounds (no wind-up). A NaN error leaves both unchanged."""
+    (dimensionless). The scale stays in [scale_min, scale_max], and so does one plus the
+    integral (no wind-up; a large error the proportional part saturates on leaves the
+    integral as it is). A NaN error leaves both unchanged."""
     if not math.isfinite(error):
         return min(max(1.0 + integral, scale_min), scale_max), integral
     x = -error * per_metre
-    integral = integral + integral_gain * x
-    scale = 1.0 + gain * x + integral
-    if scale > scale_max:
-        integral -= scale - scale_max
-        scale = scale_max
-    elif scale < scale_min:
-        integral += scale_min - scale
-        scale = scale_min
+    integral = min(max(integral + integral_gain * x, scale_min - 1.0), scale_max - 1.0)
+    scale = min(max(1.0 + gain * x + integral, scale_min), scale_max)
     return scale, integral
 
 

@@ -6,7 +6,8 @@ Subscribes: hop_state (hopper_msgs/HopState, best effort), hop_events (hopper_ms
   control chain (the loop host) hop_state and hop_events are not subscribed: the robot
   interface's loop calls the core each period and this node publishes what it answered.
 Publishes:  actuator/command (hopper_msgs/ActuatorCommand, qos_stream; stamped with the
-  hop_state it answers), /diagnostics.
+  hop_state it answers), regulator (hopper_msgs/ApexRegulation, reliable: what the apex
+  regulator did at each apex), /diagnostics.
 Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; the node
   never optimizes), clearance [m] (the target: settable at run time, switches at the next apex
   if its file exists; a trajectory loaded by the service sets it to the file's), kp [N/m],
@@ -36,7 +37,7 @@ from rclpy.parameter import Parameter
 from hopper_description.actuator import ActuatorLimits
 from hopper_description.model import Domain
 from hopper_description.parameters import HopperParams
-from hopper_msgs.msg import ActuatorCommand, HopEvent, HopperParameters, HopState
+from hopper_msgs.msg import ActuatorCommand, ApexRegulation, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import LoadTrajectory
 from hopper_ros.node_util import (
     declare,
@@ -52,7 +53,7 @@ from hopper_ros.node_util import (
 from hopper_ros.ros_conversions import params_from_msg
 
 from .controller import DISABLED, SAFE_STOP, ControllerConfig, PlaybackController
-from .ros_conversions import command_msg
+from .ros_conversions import command_msg, regulation_msg
 from .trajectory_file import default_trajectory_dir, load_trajectory, trajectory_path
 
 STANCE_DOMAINS = {int(d) for d in Domain if d.stance}
@@ -153,6 +154,7 @@ class ControllerNode(Node):
             self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
             self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
         self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
+        self.pub_reg = self.create_publisher(ApexRegulation, "regulator", qos_reliable())
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
@@ -244,6 +246,13 @@ class ControllerNode(Node):
             before = self.ctl.traj
             self.ctl.on_apex(msg.state.foot_height)
             self.counts["switches"] += int(self.ctl.traj is not before)
+            self.publish_regulation(msg.header.stamp, msg.hop_index)
+
+    def publish_regulation(self, stamp, hop_index: int):
+        """regulator: what the apex regulator did at the apex just taken."""
+        r = self.ctl.last_regulation if self.ctl is not None else None
+        if r is not None:
+            self.pub_reg.publish(regulation_msg(r, stamp, hop_index))
 
     def on_state(self, msg: HopState):
         if self.ctl is None:
@@ -283,7 +292,11 @@ class ControllerNode(Node):
         values["target_clearance"] = f"{self.clearance:.3f}"
         if ctl is not None and ctl.traj is not None:
             values["clearance"] = f"{ctl.traj.clearance:.3f}"
-            values["stance_force_scale"] = f"{ctl.scale:.4f}" if self.cfg.apex_regulation else "off"
+            values["stance_force_scale"] = (
+                "off" if not self.cfg.apex_regulation
+                else f"{ctl.scale:.4f}" if ctl.regulable
+                else "off (the hop leaves no stroke to regulate with)"
+            )  # fmt: skip
         stopped = ctl is not None and ctl.stopped
         if self.refusal:
             level, msg = DiagnosticStatus.ERROR, f"motor disabled: {self.refusal}"

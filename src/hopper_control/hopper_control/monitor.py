@@ -31,8 +31,12 @@ from hopper_description.model import STATE_NAMES
 from hopper_description.model import S as IDX
 
 KICK_MATCH = 0.02  # [s] a perturbation this close to an apex was applied at that apex
-# Coordinates a section may use (z_b' is fixed by the zero momentum of the apex).
-SECTION_COORDINATES = ("z_b", "y", "delta", "yd", "deltad")
+# Coordinates a section may use (z_b' is fixed by the zero momentum of the apex), and the
+# controller's own state that a regulated loop adds: the apex regulator's integral before its
+# update at the apex (given to :meth:`PoincareMonitor.on_apex` with ``extra``).
+STATE_COORDINATES = ("z_b", "y", "delta", "yd", "deltad")
+REGULATOR = "regulator_integral"
+SECTION_COORDINATES = (*STATE_COORDINATES, REGULATOR)
 # Defaults of the validity rule (the monitor node's parameters start from them).
 MIN_SPREAD = 2e-4  # [m] apex spread in every section coordinate
 MAX_STANDARD_ERROR = 0.1  # of the spread-scaled Jacobian's entries (dimensionless)
@@ -75,7 +79,6 @@ class PoincareMonitor:
                 f"parameter 'section': {bad or section!r} not in {list(SECTION_COORDINATES)}"
             )
         self.section = tuple(section)
-        self._index = [STATE_NAMES.index(n) for n in section]
         self.target = target_clearance
         self.window = window
         self.min_spread = min_spread
@@ -103,12 +106,22 @@ class PoincareMonitor:
             self._pending_kicks.append(t)
 
     def on_apex(
-        self, hop_index: int, x, clearance: float, energy: float, t: float = float("nan")
+        self,
+        hop_index: int,
+        x,
+        clearance: float,
+        energy: float,
+        t: float = float("nan"),
+        extra: dict | None = None,
     ) -> MonitorReport:
         """At an apex: ``x`` the (6,) state, ``clearance`` the foot clearance [m], ``energy``
-        the mechanical energy [J], ``t`` its time [s] (to match perturbations)."""
+        the mechanical energy [J], ``t`` its time [s] (to match perturbations), ``extra`` the
+        section's coordinates that are not the robot's state (the regulator's integral)."""
         x = np.asarray(x, float)
-        s = x[self._index]
+        s = np.array(
+            [x[STATE_NAMES.index(n)] if n in STATE_COORDINATES else float(extra[n])
+             for n in self.section]
+        )  # fmt: skip
         apex_height = x[IDX.Z_B]
         kicked = any(abs(k - t) <= KICK_MATCH for k in self._pending_kicks)
         self._pending_kicks = [k for k in self._pending_kicks if k > t + KICK_MATCH]

@@ -3,7 +3,9 @@
 Subscribes: hop_events (hopper_msgs/HopEvent, reliable; apexes), hop_state (best effort; peak
   force and mechanical work per hop), ground_truth/events (the simulator's; only its
   PERTURBATION events: a deliberate kick is a known input, the apex pair it starts is left out
-  of the fit).
+  of the fit), regulator (hopper_msgs/ApexRegulation, reliable: while the apex regulator acts,
+  its integral is a coordinate of the loop's state, and the section gets it as
+  ``regulator_integral``; the map is then the regulated loop's).
 Publishes:  poincare (hopper_msgs/PoincareReport, reliable + transient local), /diagnostics
   (WARN when max |lambda| exceeds warn_modulus, ERROR at 1 or above).
 Parameters: target_clearance [m] (settable), section (comma-separated of z_b, y, delta, yd,
@@ -22,7 +24,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hopper_msgs.msg import HopEvent, HopState, PoincareReport
+from hopper_msgs.msg import ApexRegulation, HopEvent, HopState, PoincareReport
 from hopper_ros.node_util import (
     declare,
     publish_status,
@@ -34,7 +36,7 @@ from hopper_ros.node_util import (
     stamp_to_float,
 )
 
-from .monitor import MAX_STANDARD_ERROR, MIN_SPREAD, PoincareMonitor
+from .monitor import MAX_STANDARD_ERROR, MIN_SPREAD, REGULATOR, PoincareMonitor
 
 
 class MonitorNode(Node):
@@ -58,15 +60,16 @@ class MonitorNode(Node):
         )
         self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
         self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
-        names = tuple(s.strip() for s in section.split(",") if s.strip())
-        self.mon = PoincareMonitor(
-            target, window=window, min_spread=spread, max_standard_error=se, section=names
-        )
+        self.names = tuple(s.strip() for s in section.split(",") if s.strip())
+        self._monitor_args = dict(window=window, min_spread=spread, max_standard_error=se)
+        self.mon = PoincareMonitor(target, section=self.names, **self._monitor_args)
+        self.regulation: ApexRegulation | None = None  # the controller's newest
         latched = qos_latched()
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
         self.create_subscription(HopEvent, "ground_truth/events", self.on_kick, qos_events())
+        self.create_subscription(ApexRegulation, "regulator", self.on_regulation, qos_reliable())
         # Deep queue: the per-hop peak force and work need every sample, not the newest only.
         self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort(500))
         self.add_on_set_parameters_callback(self.on_set)
@@ -85,12 +88,32 @@ class MonitorNode(Node):
         if msg.event == HopEvent.PERTURBATION:
             self.mon.on_perturbation(stamp_to_float(msg.header.stamp))
 
+    def on_regulation(self, msg: ApexRegulation):
+        """The regulator's action at an apex: with it active the loop's state holds its
+        integral, and the section follows (a new section starts a new fit)."""
+        self.regulation = msg
+        names = (*self.names, REGULATOR) if msg.active else self.names
+        if names != self.mon.section:
+            self.mon = PoincareMonitor(self.mon.target, section=names, **self._monitor_args)
+
+    def _integral_before(self, hop_index: int) -> float:
+        """The regulator's integral before its update at the apex of ``hop_index``: after
+        the previous apex's update (that message came a hop ago), or this apex's own
+        ``integral_before`` if it came first."""
+        r = self.regulation
+        if r is None:
+            return math.nan
+        return r.integral_before if r.hop_index >= hop_index else r.integral
+
     def on_event(self, msg: HopEvent):
         if msg.event != HopEvent.APEX:
             return
         st = msg.state
         t = stamp_to_float(msg.header.stamp)
-        r = self.mon.on_apex(st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy, t)
+        extra = {REGULATOR: self._integral_before(st.hop_index)}
+        r = self.mon.on_apex(
+            st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy, t, extra=extra
+        )
         rep = PoincareReport()
         rep.header = msg.header
         rep.hop_index = r.hop_index

@@ -1,14 +1,14 @@
 """Message conversions of hopper_control (needs ROS): estimator output -> HopState/HopEvent,
-controller command -> ActuatorCommand."""
+controller command -> ActuatorCommand, the apex regulator's action -> ApexRegulation."""
 
 from __future__ import annotations
 
 import math
 
-from hopper_msgs.msg import ActuatorCommand, HopEvent, HopState
+from hopper_msgs.msg import ActuatorCommand, ApexRegulation, HopEvent, HopState
 from hopper_ros.ros_conversions import EVENT_CODES
 
-from .controller import Command
+from .controller import Command, Regulation
 
 
 def hop_state_msg(out, stamp, u: float) -> HopState:
@@ -51,4 +51,17 @@ def command_msg(c: Command, stamp, seq: int) -> ActuatorCommand:
     m.force = c.force
     m.force_feedforward = c.feedforward
     m.force_feedback = c.feedback
+    return m
+
+
+def regulation_msg(r: Regulation, stamp, hop_index: int) -> ApexRegulation:
+    m = ApexRegulation()
+    m.header.stamp = stamp
+    m.hop_index = int(hop_index)
+    m.active = bool(r.active)
+    m.apex_clearance = float(r.apex_clearance)
+    m.target_clearance = float(r.target_clearance)
+    m.integral_before = float(r.integral_before)
+    m.integral = float(r.integral)
+    m.stance_force_scale = float(r.scale)
     return m

@@ -202,12 +202,12 @@ def test_the_regulator_stays_within_its_bounds_without_wind_up():
     s, i = 1.0, 0.0
     for _ in range(50):  # a robot that never reaches its target
         s, i = regulate_apex(-0.2, i, 0.7, 0.7, 7.0, 0.5, 1.6)
-    assert s == 1.6 and i <= 0.6 + 1e-12
+    assert s == 1.6 and i == pytest.approx(0.6)
     s, i = regulate_apex(0.0, i, 0.7, 0.7, 7.0, 0.5, 1.6)  # on target: leaves the bound at once
     assert s <= 1.6
     for _ in range(50):
         s, i = regulate_apex(0.5, i, 0.7, 0.7, 7.0, 0.5, 1.6)
-    assert s == 0.5 and i >= -0.5 - 1e-12
+    assert s == 0.5 and i == pytest.approx(-0.5)
 
 
 def pushing() -> TrajectoryFile:
@@ -253,19 +253,22 @@ def test_the_scale_keeps_the_stance_within_the_motors_peak_and_the_strokes_room(
     tr = pushing()
     tr.y_ref = tr.y_ref * (P.y_stroke - 0.005) / tr.y_ref.max()
     near = regulated(tr)
-    assert near.scale_max == 1.0
-    near.on_apex(0.2)
-    assert near.scale == 1.0
-    near.on_apex(0.4)
-    assert near.scale < 1.0
+    assert not near.regulable and c.regulable
+    for h in (0.2, 0.4):
+        near.on_apex(h)
+        assert near.scale == 1.0  # played as it is
 
 
-def test_a_switched_target_counts_the_apex_against_the_hop_that_made_it():
-    """The apex where a new target takes over was made by the old hop: its error is taken
-    against the old target (else every switch would kick the scale by the step)."""
-    c = regulated()
+def test_a_switch_lifts_the_first_stance_toward_the_new_height_without_winding_up():
+    """At a switch the new hop starts from the old one's apex: the proportional part acts on
+    the error against the new target, and the integral part leaves the transient out."""
+    c = regulated(switch_transient_hops=1)
     c.switch_at_next_apex(trajectory(clearance=0.4, amplitude=200.0))
-    c.on_apex(0.3)  # on the old target
-    assert c.traj.clearance == 0.4 and c.scale == 1.0
-    c.on_apex(0.38)  # 2 cm below the new one
-    assert c.scale > 1.0
+    c.on_apex(0.3)  # on the old target, 10 cm below the new one
+    assert c.traj.clearance == 0.4
+    assert c.scale > 1.0 and c._integral == 0.0
+    assert c.last_regulation.target_clearance == 0.4 and c.last_regulation.active
+    c.on_apex(0.38)  # the transient's next apex: still the proportional part only
+    assert c._integral == 0.0
+    c.on_apex(0.39)  # then the integral learns again
+    assert c._integral > 0.0

@@ -208,6 +208,18 @@ def load_params(path: str | Path) -> HopperParams:
     return params_from_dict(robot_fields(data, str(path)), source=str(path))
 
 
+def save_params(params: HopperParams, path: str | Path, comment: str = "") -> Path:
+    """Write a set as a ROS 2 parameter file (``/**: ros__parameters:``) that
+    :func:`load_params` and ``--params-file`` read; ``comment`` heads it (one ``#`` per line)."""
+    import yaml
+
+    path = Path(path)
+    head = "".join(f"# {line}\n" for line in comment.splitlines())
+    body = yaml.safe_dump({"/**": {"ros__parameters": params.as_dict()}}, sort_keys=False)
+    path.write_text(head + body)
+    return path
+
+
 # Parameters a ``/**`` entry of a robot file may hold besides the robot's fields: it applies
 # to every node, and these are every ROS node's own.
 ALL_NODES = ("use_sim_time",)

@@ -180,3 +180,12 @@ def test_a_ros_parameter_file_form_loads_the_same_set(tmp_path):
     assert load_params(flat).as_dict() == load_params(node).as_dict() == shipped.as_dict()
     top = yaml.safe_load((config_dir() / "double_spring.yaml").read_text())
     assert list(top) == ["/**"] and "ros__parameters" in top["/**"]
+
+
+def test_a_saved_set_loads_back_as_itself(tmp_path):
+    from hopper_description.parameters import save_params
+
+    p = default_params("double").replace(c_b=2.25, k_s=6660.0)
+    path = save_params(p, tmp_path / "robot.yaml", comment="a robot\nwith two lines")
+    assert path.read_text().startswith("# a robot\n# with two lines\n/**:")
+    assert load_params(path) == p

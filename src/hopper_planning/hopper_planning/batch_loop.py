@@ -97,7 +97,8 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
         hops = 0
         last_apex = 0.0
         scale, integral = scale0, 0.0
-        apex_seen = False  # an apex in the period that just ended: the regulator acts now
+        # an apex in the period that just ended: the regulator acts now (the start is one)
+        apex_seen = True
         k = 0
         status[n] = HOPPING
         while hops < n_hops:
@@ -226,7 +227,7 @@ def run_loops(
         rows[int(dom) - 1] = r
     apex = np.full((N, hops), np.nan)
     status = np.zeros(N, np.int64)
-    reg = (bool(regulated), float(traj.clearance), float(cc.apex_gain),
+    reg = (bool(regulated and ctrl.regulable), float(traj.clearance), float(cc.apex_gain),
            float(cc.apex_integral_gain), float(ctrl.per_metre), float(cc.scale_min),
            float(ctrl.scale_max), float(scale))  # fmt: skip
     _run(tbs, hots, prof, cfg, reg, rows, x, np.asarray(noise, float), d, seeds, hops, apex, status)

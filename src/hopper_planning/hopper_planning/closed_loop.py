@@ -33,6 +33,9 @@ from hopper_sim.sim_core import SimConfig, SimulatorCore
 from .analysis import section_names
 
 TAU = "tau_apex"  # the extra map coordinate: time since the detected touchdown at the apex [s]
+# The regulated loop's own state: the apex regulator's integral (the stance force's scale at
+# zero error, minus one) before its update at the apex (dimensionless).
+REG = "regulator_integral"
 NOISE_FREE = SensorConfig(pos_noise=(0.0, 0.0, 0.0), vel_noise=(0.0, 0.0, 0.0), quantize=False)
 
 
@@ -42,6 +45,7 @@ class Apex:
     tau: float  # [s] since the detected touchdown (NaN before the first)
     t: float  # [s]
     force_log: np.ndarray | None = None  # (n, 4): t [s], force [N], true y' [m/s], domain
+    integral: float = 0.0  # the apex regulator's integral (before its update at this apex)
 
 
 class NodeLoop:
@@ -94,8 +98,12 @@ class NodeLoop:
         est.est = est._built[key]
         est.est.reset(x0)
         est.est.t_touchdown = -traj.tau_apex
+        est.est._apex_armed = False  # the start apex is taken below, not a sample later
         limits = ActuatorLimits(believed.params)
         self.chain = ControlChain(est, PlaybackController(traj, limits, cfg))
+        # The loop starts at an apex, which the estimator does not see (no flight before it):
+        # the controller takes it at the first sample, so the first stance is regulated too.
+        self._start_apex = True
 
     def tau(self, t: float) -> float:
         td = self.chain.estimator.est.t_touchdown
@@ -108,6 +116,9 @@ class NodeLoop:
         t_end = sim.t + max_time
         while sim.t < t_end:
             pos, vel = sim.measure()
+            if self._start_apex:
+                self._start_apex = False
+                chain.controller.on_apex(self.model.foot_height(sim.sim.x[:3]))
             _out, cmd, _rep = chain.update(sim.t, pos, vel, sim.force)
             sim.command_for(cmd.force, cmd.enabled, sim.k)
             t, yd, domain = sim.t, sim.sim.x[S.YD], int(sim.sim.domain)
@@ -117,12 +128,14 @@ class NodeLoop:
             for e in events:
                 if e.kind == "apex":
                     log_rows = np.array(rows) if log else None
-                    return Apex(e.x_minus.copy(), self.tau(e.t), e.t, log_rows)
+                    integral = chain.controller._integral
+                    return Apex(e.x_minus.copy(), self.tau(e.t), e.t, log_rows, integral)
         raise RuntimeError(f"no apex within {max_time} s")
 
-    def kick(self, dx, dtau: float = 0.0):
-        """Perturb the true state by ``dx`` (6,) and the estimator's touchdown time so that
-        the time since touchdown grows by ``dtau`` [s]."""
+    def kick(self, dx, dtau: float = 0.0, dintegral: float = 0.0):
+        """Perturb the true state by ``dx`` (6,), the estimator's touchdown time so that the
+        time since touchdown grows by ``dtau`` [s], and the apex regulator's integral."""
+        self.chain.controller._integral += dintegral
         x = self.sim.sim.x.copy() + np.asarray(dx, float)
         x[S.Y] = max(x[S.Y], 0.0)
         self.sim.sim.reset(x, None, self.sim.sim.t)
@@ -132,20 +145,23 @@ class NodeLoop:
 
 
 def _section(model: HopperModel, names, apex: Apex) -> np.ndarray:
-    return np.array([apex.tau if n == TAU else apex.x[STATE_NAMES.index(n)] for n in names])
+    extra = {TAU: apex.tau, REG: apex.integral}
+    return np.array([extra[n] if n in extra else apex.x[STATE_NAMES.index(n)] for n in names])
 
 
-def _kick_of(model: HopperModel, names, d) -> tuple[np.ndarray, float]:
+def _kick_of(model: HopperModel, names, d) -> tuple[np.ndarray, float, float]:
     """The state change of a section change ``d`` (z_b' keeps the apex's zero momentum)."""
-    dx, dtau = np.zeros(6), 0.0
+    dx, dtau, dint = np.zeros(6), 0.0, 0.0
     for n, v in zip(names, d, strict=True):
         if n == TAU:
             dtau = v
+        elif n == REG:
+            dint = v
         else:
             dx[STATE_NAMES.index(n)] = v
     M0 = model.M[0]
     dx[S.ZD_B] = -(M0[1] * dx[S.YD] + M0[2] * dx[S.DELTAD]) / M0[0]
-    return dx, dtau
+    return dx, dtau, dint
 
 
 @dataclass
@@ -166,7 +182,14 @@ class LoopReturnMap:
         return float(np.max(np.abs(self.eigenvalues)))
 
 
-EPS = {"z_b": 1e-4, "y": 1e-4, "delta": 1e-4, "yd": 1e-3, "deltad": 1e-3, TAU: 1e-4}
+EPS = {"z_b": 1e-4, "y": 1e-4, "delta": 1e-4, "yd": 1e-3, "deltad": 1e-3, TAU: 1e-4, REG: 1e-3}
+
+
+def map_names(traj: TrajectoryFile, controller: ControllerConfig | None = None) -> tuple:
+    """The loop's map coordinates: the apex section, the time since touchdown, and with the
+    apex regulator on its integral."""
+    reg = (REG,) if controller is not None and controller.apex_regulation else ()
+    return (*section_names(traj.apex_state), TAU, *reg)
 
 
 def loop_return_map(
@@ -179,6 +202,7 @@ def loop_return_map(
     seed=0,
     linear=0.1,
     start=None,
+    controller: ControllerConfig | None = None,
 ) -> LoopReturnMap:
     """Jacobian of the loop's apex-to-apex map at the optimal apex (or at the section offset
     ``start`` from it, e.g. the loop's fixed point): the affine fit of one hop
@@ -190,10 +214,12 @@ def loop_return_map(
     linearization; a fit over kicks that spread the touchdown across the period is. Large
     kicks leave the linear range where the mover nears a stop (the single-spring hop passes
     within millimetres of it). So the sizes are tried largest first, and the first whose fit
-    explains the responses within ``linear`` (residual over response, RMS) is taken."""
-    names = (*section_names(traj.apex_state), TAU)
+    explains the responses within ``linear`` (residual over response, RMS) is taken.
+    ``controller``: the controller's configuration beyond the gains (with the apex regulator
+    on, its integral is a coordinate of the map)."""
+    names = map_names(traj, controller)
     n = len(names)
-    base = loop_at(model, traj, names, start, kp, kd, delay)
+    base = loop_at(model, traj, names, start, kp, kd, delay, controller)
     first = copy.deepcopy(base).next_apex()
     best = None
     for size in sizes:
@@ -229,14 +255,15 @@ def loop_return_map(
 
 def optimal_section(traj: TrajectoryFile, names) -> np.ndarray:
     """The optimal apex's section (the time since touchdown its own)."""
+    extra = {TAU: traj.tau_apex, REG: 0.0}
     return np.array(
-        [traj.tau_apex if n == TAU else traj.apex_state[STATE_NAMES.index(n)] for n in names]
+        [extra[n] if n in extra else traj.apex_state[STATE_NAMES.index(n)] for n in names]
     )
 
 
-def loop_at(model, traj, names, start, kp=0.0, kd=0.0, delay=0) -> NodeLoop:
+def loop_at(model, traj, names, start, kp=0.0, kd=0.0, delay=0, controller=None) -> NodeLoop:
     """The loop started at the section offset ``start`` from the optimal apex (None: there)."""
-    loop = NodeLoop(model, traj, kp, kd, delay)
+    loop = NodeLoop(model, traj, kp, kd, delay, controller=controller)
     if start is not None:
         loop.kick(*_kick_of(model, names, np.asarray(start, float)))
     return loop
@@ -251,6 +278,7 @@ def loop_fixed_point(
     delay=0,
     iterations: int = 6,
     tol: float = 0.5,
+    controller: ControllerConfig | None = None,
 ) -> tuple[np.ndarray, float]:
     """The sampled loop's fixed point on its apex section, by shooting: Newton steps on
     ``P(s) - s`` from the optimal apex with the map's Jacobian ``rm`` (least squares: a
@@ -265,8 +293,8 @@ def loop_fixed_point(
     best = (d.copy(), np.inf)
     for _ in range(iterations):
         try:
-            r = (_section(model, names, loop_at(model, traj, names, d, kp, kd, delay).next_apex())
-                 - (s_opt + d)) / eps  # fmt: skip
+            loop = loop_at(model, traj, names, d, kp, kd, delay, controller)
+            r = (_section(model, names, loop.next_apex()) - (s_opt + d)) / eps
         except RuntimeError:
             break
         size = float(np.max(np.abs(r)))
@@ -292,6 +320,7 @@ def error_ratios(
     cap: float = 20.0,
     min_hops: int = 3,
     agree: float = 0.05,
+    controller: ControllerConfig | None = None,
 ) -> dict:
     """Direct multi-hop check of the dominant eigenvalue: the loop started at the point the
     map was linearized at (``rm.start``: its fixed point) kicked along the dominant
@@ -314,8 +343,8 @@ def error_ratios(
     v = V[:, k].real
     v = v * (size or rm.size) / np.abs(v / scale).max()
     start = np.zeros(len(rm.names)) if rm.start is None else np.asarray(rm.start, float)
-    minus = loop_at(model, traj, rm.names, start - v, kp, kd, delay)
-    plus = loop_at(model, traj, rm.names, start + v, kp, kd, delay)
+    minus = loop_at(model, traj, rm.names, start - v, kp, kd, delay, controller)
+    plus = loop_at(model, traj, rm.names, start + v, kp, kd, delay, controller)
     modes, heights = [complex(W[k] @ v)], []
     for _ in range(hops):
         try:
