@@ -44,6 +44,7 @@ OFFLINE = [
     "hopper_planning.reproduce",
     "hopper_planning.playback",
     "hopper_planning.identification",
+    "hopper_planning.replan",
 ]
 ROS = {
     "rclpy",

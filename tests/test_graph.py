@@ -5,7 +5,6 @@ separate processes) and checks its JSON summary: hop heights from ground truth, 
 last report, the estimator's accuracy against ground truth.
 """
 
-import itertools
 import json
 import subprocess
 from pathlib import Path
@@ -104,14 +103,61 @@ def test_monitor_agrees_with_the_offline_map_of_the_same_loop(ros_env, traj_dir,
     from hopper_planning.closed_loop import loop_return_map
 
     s = bringup(
-        ros_env, traj_dir, tmp_path, "--model", "double", "--hops", "32", "--perturb-every", "4"
-    )
+        ros_env, traj_dir, tmp_path, "--model", "double", "--hops", "32", "--perturb-every", "4",
+        "--no-regulation",
+    )  # fmt: skip
     p = s["poincare"]
     assert p["estimate_valid"], p
+    assert p["section_names"] == ["z_b"], p  # the open loop: the robot's state alone
     params = default_params("double")
     tf = load_trajectory(trajectory_path(traj_dir, "double", 0.3), params)
     offline = loop_return_map(HopperModel(params), tf).max_modulus
     assert abs(p["max_modulus"] - offline) <= 0.1, (p["max_modulus"], offline)
+
+
+def test_a_robot_whose_model_is_wrong_hops_at_the_height_asked_for(ros_env, traj_dir, tmp_path):
+    """The simulated robot as built (dampings ×1.5, k_s ×0.9; 16 cm low open loop) while the
+    estimator and controller believe the model: the apex regulator holds 0.3 m within 2 mm
+    over hops 15-30, and a switch to 0.2 m at hop 30 settles within 2 mm in 8 hops."""
+    from hopper_description.parameters import config_dir
+
+    s = bringup(
+        ros_env, traj_dir, tmp_path, "--robot-params",
+        str(config_dir() / "double_spring_as_built.yaml"), "--hops", "38", "--switch", "30:0.2",
+    )  # fmt: skip
+    assert_ok(s)
+    ap = dict(true_apexes(s))
+    held = [ap.get(h) for h in range(15, 31)]
+    assert all(h is not None and abs(h - 0.3) <= 2e-3 for h in held), held
+    settled = [ap.get(h) for h in range(38, 39)] + [ap.get(h) for h in range(36, 38)]
+    assert all(h is not None and abs(h - 0.2) <= 2e-3 for h in settled), ap
+    assert s["poincare"]["target_clearance"] == pytest.approx(0.2)
+
+
+def test_the_replanner_identifies_the_robot_and_its_hop_plays_from_an_apex(
+    ros_env, traj_dir, tmp_path
+):
+    """The robot as built with the re-planner: its stiffnesses and dampings identified from
+    5 hops' windows (within 2 % and 10 %), its hop re-optimized for them in the re-planner's
+    process and played from an apex, the apex held within 2 mm through the switch, and the
+    stance force the regulator needed (about 1.8 times the model's hop) no longer needed."""
+    from hopper_description.parameters import config_dir, load_params
+
+    built = config_dir() / "double_spring_as_built.yaml"
+    s = bringup(ros_env, traj_dir, tmp_path, "--robot-params", str(built), "--replan",
+                "--hops", "60", timeout=400)  # fmt: skip
+    assert_ok(s)
+    d = s["diagnostics"]
+    rp = d["hopper_replanner: re-planner"]
+    assert rp["message"].startswith("playing the hop re-planned"), rp
+    truth = load_params(built)
+    for k, tol in (("k_p", 0.02), ("k_s", 0.02), ("c_b", 0.1), ("c_p", 0.1), ("c_s", 0.1)):
+        value = float(rp["values"][k].split("±")[0])
+        assert value == pytest.approx(getattr(truth, k), rel=tol), (k, rp["values"])
+    ctl = d["hopper_controller: controller"]["values"]
+    assert int(ctl["switches"]) == 1 and abs(float(ctl["stance_force_scale"]) - 1.0) < 0.05, ctl
+    held = [h for hop, h in true_apexes(s, after=14) if hop <= 60]
+    assert len(held) >= 40 and all(h is not None and abs(h - 0.3) <= 2e-3 for h in held), held
 
 
 def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_dir, tmp_path):
@@ -131,10 +177,10 @@ def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_di
     assert_ok(s)
     ap = dict(true_apexes(s))
     assert all(abs(ap[h] - 0.2) <= 0.01 for h in (3, 4, 5)), ap
-    late = [ap[h] for h in sorted(ap) if h >= 18]
-    assert late and all(abs(h - 0.4) <= 0.025 for h in late), late
-    # Still approaching 0.4 monotonically (open-loop convergence, |lambda| about 0.8 there).
-    assert all(b >= a - 1e-3 for a, b in itertools.pairwise(late)), late
+    # the regulated loop: 0.2 m to 0.4 m within 2 mm ten hops after the switch (open loop,
+    # |lambda| about 0.8 there, it was 2.5 cm off after 13)
+    late = [ap[h] for h in sorted(ap) if h >= 15]
+    assert len(late) >= 7 and all(abs(h - 0.4) <= 2e-3 for h in late), late
     assert s["poincare"]["target_clearance"] == pytest.approx(0.4)
 
 

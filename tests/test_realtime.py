@@ -159,6 +159,29 @@ def test_lockstep_is_deterministic_and_the_chain_equals_the_topic_loop(ros_env, 
 
 
 @pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
+def test_real_time_robot_whose_model_is_wrong_holds_the_height_asked_for(
+    ros_env, traj_dir, tmp_path
+):
+    """1 kHz against the board emulator that simulates the robot as built (dampings ×1.5,
+    k_s ×0.9) while the bridge's estimator and controller believe the model: over hops 15-30
+    the median apex within 2 mm of 0.3 m and every apex within 12 mm unless the board counted
+    the stall that moved it (its 1.6 times stronger stance loses up to 11 mm in an occasional
+    hop in real time, with every period answered; lockstep holds every apex within 2 mm)."""
+    from hopper_description.parameters import config_dir
+
+    built = str(config_dir() / "double_spring_as_built.yaml")
+    s = bringup(ros_env, traj_dir, tmp_path, "--hops", "30", "--robot-params", built,
+                *hardware_backend())  # fmt: skip
+    skip_unless_the_machine_kept_time(s["board"])
+    assert_ok(s)
+    true = [h for hop, h in true_apexes(s, after=14) if hop <= 30 and h is not None]
+    assert len(true) >= 14, s["hops"]
+    assert abs(np.median(true) - 0.3) <= 2e-3, true
+    bad = unexplained_apex_errors(s["hops"], 0.3, 0.012, after=14)
+    assert not bad, (bad, [(h["hop"], h["apex_clearance_true_m"]) for h in s["hops"]])
+
+
+@pytest.mark.skipif(os.cpu_count() < 2, reason="real time needs two cores")
 def test_real_time_simulator_holds_what_lockstep_holds(ros_env, traj_dir, tmp_path):
     d1, d2 = tmp_path / "lockstep", tmp_path / "realtime"
     d1.mkdir()

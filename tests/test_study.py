@@ -54,24 +54,33 @@ def test_design_study_fails_softly_and_resumes_after_a_kill(ros_env, tmp_path):
 
 def test_robustness_study_small_population(ros_env, tmp_path):
     """A small Monte Carlo on 2 workers: 24 robots per robot and controller, 50 hops each. The
-    double spring keeps hopping open loop; the single spring mostly does not, and PD helps it."""
+    double spring keeps hopping open loop; the single spring mostly does not, and PD helps it;
+    the apex regulator holds the double spring's apex within a millimetre where open loop
+    settles centimetres off, and leaves the single spring's hop as its PD loop plays it."""
     import json
 
     cfg = tmp_path / "grid.yaml"
     cfg.write_text(
-        "grid:\n  robot: [double, single]\n  control: [open, pd]\n  chunk: [0]\n  samples: [24]\n"
+        "grid:\n  robot: [double, single]\n  control: [open, pd, regulated]\n  chunk: [0]\n"
+        "  samples: [24]\n"
     )
     out = tmp_path / "robustness"
     cmd = [str(STUDY), "robustness", "--config", str(cfg), "--out", str(out), "--workers", "2"]
     r = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     a = json.loads((out / "answer.json").read_text())
-    assert set(a) == {"double_open", "double_pd", "single_open", "single_pd"}
+    assert set(a) == {f"{r}_{c}" for r in ("double", "single") for c in ("open", "pd", "regulated")}
     assert all(v["samples"] == 24 for v in a.values())
     assert a["double_open"]["hopping_fraction"] >= 0.9, a
     assert a["single_open"]["hopping_fraction"] <= 0.5, a
     assert a["single_pd"]["hopping_fraction"] > a["single_open"]["hopping_fraction"], a
     assert a["double_open"]["lambda_median"] < 1.0, a
+    reg, ol = a["double_regulated"], a["double_open"]
+    assert reg["hopping_fraction"] == 1.0, reg
+    assert abs(reg["steady_error_mm_median"]) <= 0.5 and reg["steady_error_mm_p90"] <= 2.0, reg
+    assert ol["steady_error_mm_p90"] > 10.0, ol
+    # the single spring's hop leaves no stroke to regulate with: the same robots as PD
+    assert a["single_regulated"]["hopping_fraction"] == a["single_pd"]["hopping_fraction"], a
     report = (out / "report.md").read_text()
     assert "24 | " in report and "keep hopping" in report
     assert (out / "robustness.png").stat().st_size > 10_000

@@ -29,6 +29,7 @@ setup(
             "drop_test = hopper_bringup.entry:drop_test",
             "identify = hopper_bringup.entry:identify",
             "live_view = hopper_bringup.entry:live_view",
+            "replanner = hopper_bringup.entry:replanner",
         ],
     },
 )

@@ -110,6 +110,12 @@ def parse_args(argv=None):
         help="the apex regulator: each stance's force scaled to hold the apex at the target "
         "(--no-regulation: the paper's pure open-loop playback)",
     )
+    ap.add_argument(
+        "--replan",
+        action="store_true",
+        help="the re-planner: identify the robot's stiffnesses and dampings from its hops, "
+        "re-plan its optimal hop for them and play it from an apex",
+    )
     ap.add_argument("--pd", action="store_true", help="PD on y (kp, kd)")
     ap.add_argument("--kp", type=float, default=1000.0)
     ap.add_argument("--kd", type=float, default=60.0)
@@ -230,6 +236,7 @@ def options(a) -> GraphOptions:
         params=a.params,
         robot_params=a.robot_params,
         apex_regulation=a.regulation,
+        replan=a.replan,
         clearance=a.clearance,
         initial_clearance=a.clearance if a.initial_clearance is None else a.initial_clearance,
         mode=a.mode,
@@ -478,7 +485,8 @@ def print_summary(s: dict):
     if s["poincare"]:
         p = s["poincare"]
         print(
-            f"poincare: hop {p['hop_index']}, max |lambda| {p['max_modulus']:.3f} "
+            f"poincare: hop {p['hop_index']}, max |lambda| {p['max_modulus']:.3f} on "
+            f"({', '.join(p['section_names'])}) "
             f"(valid {p['estimate_valid']}, standard error {p['standard_error']:.3f}, "
             f"{p['samples_used']} pairs), apex error "
             f"{1e3 * p['apex_error']:.1f} mm"

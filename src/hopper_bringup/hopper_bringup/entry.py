@@ -1,5 +1,5 @@
 """The console scripts of hopper_bringup (bringup, composed, record, analyze_bag, drop_test,
-identify, live_view): each its module's ``main`` under the Ctrl-C guard of
+identify, live_view, replanner): each its module's ``main`` under the Ctrl-C guard of
 :mod:`hopper_description.console` (the heavy imports happen inside it)."""
 
 from hopper_description.console import entry_points
@@ -14,6 +14,7 @@ globals().update(
             "drop_test": "hopper_bringup.drop_test:main",
             "identify": "hopper_bringup.identify:main",
             "live_view": "hopper_bringup.live_view:main",
+            "replanner": "hopper_bringup.replanner:main",
         }
     )
 )

@@ -96,6 +96,7 @@ class GraphOptions:
     board_summary: Path | None = None  # the emulator's counters at its end (JSON)
     key_file: Path | None = None  # the link key of the board and the bridge (None: insecure)
     apex_regulation: bool = True  # the controller holds the apex at the target
+    replan: bool = False  # the re-planner: identify the robot from its hops, re-plan its hop
     pd: bool = False
     kp: float = 1000.0
     kd: float = 60.0
@@ -197,6 +198,10 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
     if o.monitor:
         mon = {"target_clearance": o.clearance, **common}
         specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
+    if o.replan:
+        rp = {"clearance": o.clearance, "trajectory_dir": str(o.trajectory_dir)}
+        rp["control_period"] = o.control_period
+        specs.append(NodeSpec("replanner", "hopper_bringup", "replanner", rp))
     if o.live_view_port is not None:
         view = {"port": o.live_view_port}
         specs.append(NodeSpec("live_view", "hopper_bringup", "live_view", view))

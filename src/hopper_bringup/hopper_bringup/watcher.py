@@ -66,6 +66,7 @@ class Watcher:
     def on_report(self, m: PoincareReport):
         self.report = {
             "hop_index": m.hop_index,
+            "section_names": list(m.section_names),
             "max_modulus": m.max_modulus,
             "eigenvalues_real": list(m.eigenvalues_real),
             "eigenvalues_imag": list(m.eigenvalues_imag),

@@ -57,6 +57,7 @@ def graph(namespace):
                     "clearance": Var("clearance"),
                     "use_sim_time": True,
                     "control_period": 0.001,
+                    "apex_regulation": True,
                 }
             ],
             remappings=[("/clock", "clock")],

@@ -161,10 +161,14 @@ class PlaybackController:
         old one's apex: the proportional part lifts or lowers its first stance toward the
         new height), and the integral part leaves out the switch apex and the next
         ``switch_transient_hops`` (they are the new hop's transient, not the robot's model
-        error; integrated, they wind it up into an overshoot)."""
+        error; integrated, they wind it up into an overshoot). A hop planned for another set
+        of parameters (re-planned for the identified robot) starts with no integral: what it
+        had learnt was the old model's error."""
         c = self.cfg
         before = self._integral
         if self._pending is not None:
+            if self._pending.parameter_hash != self.traj.parameter_hash:
+                before = self._integral = 0.0  # a hop planned for another (identified) model
             self.traj, self._pending = self._pending, None
             self._set_actuated_end()
             self._settling = c.switch_transient_hops + 1

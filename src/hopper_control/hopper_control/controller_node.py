@@ -16,7 +16,9 @@ Parameters: trajectory_dir (files <model>_<clearance>.npz made by ``optimize``; 
   scale_max (the scale's bounds), lock_pulse_force [N],
   lock_pulse_duration [s], hop_state_timeout [s] (no hop_state for longer: motor disabled),
   control_period [s], mode (playback | zero: zero current, for drop tests).
-Services:   ~/load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex.
+Services:   ~/load_trajectory (hopper_msgs/LoadTrajectory): play another file from the next apex;
+  a file made for the set on identified_parameters (the re-planner's: the robot's stiffnesses
+  and dampings identified from its hops, everything else the robot's) is accepted too.
 
 New robot_parameters (a reset with another parameter file) drop what was playing: the
 trajectory of the target clearance is loaded for the new robot, and if there is none (or it
@@ -36,7 +38,7 @@ from rclpy.parameter import Parameter
 
 from hopper_description.actuator import ActuatorLimits
 from hopper_description.model import Domain
-from hopper_description.parameters import HopperParams
+from hopper_description.parameters import HopperParams, same_robot
 from hopper_msgs.msg import ActuatorCommand, ApexRegulation, HopEvent, HopperParameters, HopState
 from hopper_msgs.srv import LoadTrajectory
 from hopper_ros.node_util import (
@@ -150,6 +152,12 @@ class ControllerNode(Node):
         self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
+        # The robot's stiffnesses and dampings identified from its hops (the re-planner's): a
+        # trajectory made for them may be loaded (hopper_planning.identification.FITTED).
+        self.identified: HopperParams | None = None
+        self.create_subscription(
+            HopperParameters, "identified_parameters", self.on_identified, latched
+        )
         if not chained:  # chained: the robot interface's loop calls the core directly
             self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
             self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
@@ -190,6 +198,26 @@ class ControllerNode(Node):
         self.refusal = ""
         self.get_logger().info("zero current" if tf is None else f"playing {tf.clearance} m")
 
+    def on_identified(self, msg):
+        self.identified = params_from_msg(msg)
+        self.get_logger().info(f"identified parameters {self.identified.hash} received")
+
+    def load_checked(self, path: str):
+        """A trajectory file for the robot's parameters, or for its identified set when that
+        differs from them in nothing but the identified stiffnesses and dampings."""
+        try:
+            return load_trajectory(path, self.params)
+        except Exception as first:
+            ident = self.identified
+            if ident is None or not same_robot(self.params, ident):
+                raise
+            try:
+                tf = load_trajectory(path, ident)
+            except Exception:
+                raise first from None
+            self.get_logger().info(f"{path}: made for the identified set {ident.hash}")
+            return tf
+
     def on_set_parameters(self, params):
         for p in params:
             if p.name == "clearance" and not self._syncing:
@@ -226,7 +254,7 @@ class ControllerNode(Node):
             resp.success, resp.message = False, "no robot_parameters yet"
             return resp
         try:
-            tf = load_trajectory(req.path, self.params)
+            tf = self.load_checked(req.path)
         except Exception as e:
             resp.success, resp.message = False, str(e)
             return resp

@@ -63,6 +63,9 @@ PARAMETER_TABLE: tuple[ParamSpec, ...] = tuple(
 )
 SPEC = {s.name: s for s in PARAMETER_TABLE}
 NAMES = tuple(s.name for s in PARAMETER_TABLE)
+# The fields identification fits from a robot's motion (drop tests, hops); the rest (masses,
+# geometry, motor, sensors) are the robot's as built.
+IDENTIFIED = ("k_p", "k_s", "c_b", "c_p", "c_s")
 
 
 class ParameterError(ValueError):
@@ -206,6 +209,14 @@ def load_params(path: str | Path) -> HopperParams:
     except UnsafeFileError as e:
         raise ParameterError(str(e)) from None
     return params_from_dict(robot_fields(data, str(path)), source=str(path))
+
+
+def same_robot(params: HopperParams, identified: HopperParams) -> bool:
+    """Whether ``identified`` is a refinement of ``params``: the same model and every field
+    but the :data:`IDENTIFIED` ones equal."""
+    return params.model == identified.model and all(
+        getattr(params, n) == getattr(identified, n) for n in NAMES if n not in IDENTIFIED
+    )
 
 
 def save_params(params: HopperParams, path: str | Path, comment: str = "") -> Path:

@@ -189,3 +189,13 @@ def test_a_saved_set_loads_back_as_itself(tmp_path):
     path = save_params(p, tmp_path / "robot.yaml", comment="a robot\nwith two lines")
     assert path.read_text().startswith("# a robot\n# with two lines\n/**:")
     assert load_params(path) == p
+
+
+def test_the_robot_as_built_is_the_model_with_its_dampings_and_series_spring_off():
+    """double_spring_as_built.yaml (the README's mismatched robot) is double_spring.yaml with
+    every damping ×1.5 and k_s ×0.9, nothing else."""
+    model = load_params(config_dir() / "double_spring.yaml")
+    built = load_params(config_dir() / "double_spring_as_built.yaml")
+    off = {"c_b": 1.5, "c_p": 1.5, "c_s": 1.5, "k_s": 0.9}
+    expected = model.replace(**{k: f * getattr(model, k) for k, f in off.items()}).as_dict()
+    assert built.as_dict() == pytest.approx(expected)

@@ -109,8 +109,11 @@ class NodeLoop:
         td = self.chain.estimator.est.t_touchdown
         return float("nan") if td is None else t - td
 
-    def next_apex(self, max_time: float = 3.0, log: bool = False) -> Apex:
-        """Run to the next true apex; ``log`` keeps the applied force and true y' per period."""
+    def next_apex(self, max_time: float = 3.0, log: bool = False, samples=None) -> Apex:
+        """Run to the next true apex; ``log`` keeps the applied force and true y' per period;
+        ``samples`` (a list) gets each period's sample as the robot interface publishes it
+        and the estimator's events on it: ``(t, pos, vel, u, events)`` with ``u`` the force
+        that acted over the period before it, ``events`` the event kinds."""
         sim, chain = self.sim, self.chain
         rows = []
         t_end = sim.t + max_time
@@ -119,7 +122,10 @@ class NodeLoop:
             if self._start_apex:
                 self._start_apex = False
                 chain.controller.on_apex(self.model.foot_height(sim.sim.x[:3]))
-            _out, cmd, _rep = chain.update(sim.t, pos, vel, sim.force)
+            out, cmd, rep = chain.update(sim.t, pos, vel, sim.force)
+            if samples is not None:
+                kinds = [] if rep else [k for k, _a, _b in out.events]
+                samples.append((sim.t, pos, vel, sim.force, kinds))
             sim.command_for(cmd.force, cmd.enabled, sim.k)
             t, yd, domain = sim.t, sim.sim.x[S.YD], int(sim.sim.domain)
             events = sim.step()

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from hopper_control.controller import ControllerConfig
 from hopper_control.trajectory_file import load_trajectory, save_trajectory
 from hopper_description.model import HopperModel
 from hopper_description.parameters import ParameterError, default_params, load_params
@@ -44,6 +45,8 @@ PAPER_TABLE = {  # H_f: (F_max, eta_mech, eta_elec) single, then double (paper T
 }
 PAPER_EIG = {"single_open": 1.711, "single_pd": 0.332, "double_open": 0.803}
 PD_GAINS = {"kp": 1000.0, "kd": 60.0}  # N/m, N s/m: PD on y for the single-spring robot
+REGULATED = ControllerConfig(apex_regulation=True)  # the apex regulator, its default gains
+EXTRA_CASES = ("double_regulated",)  # loops beyond the paper's, at 0.3 m only
 
 
 def log(msg: str) -> None:
@@ -158,9 +161,11 @@ def run(
         cases += [("single_open", "single", {}), ("single_pd", "single", PD_GAINS)]
     if "double" in models:
         cases += [("double_open", "double", {})]
+        # the apex regulator on the paper's open loop (not the paper's: at 0.3 m only)
+        cases += [("double_regulated", "double", {"controller": REGULATED})]
     for case, mname, gains in cases:
         for h in eigen_clearances:
-            if h not in trajectories.get(mname, {}):
+            if h not in trajectories.get(mname, {}) or (case in EXTRA_CASES and h != 0.3):
                 continue
             model, tf = models[mname], trajectories[mname][h]
             # Linearized at the sampled loop's own fixed point, found by shooting from the
@@ -183,15 +188,16 @@ def run(
                 "fit_size": rm.size,
                 "fit_misfit": rm.misfit,
                 "multi_hop": check,
-                "paper_max_modulus": PAPER_EIG[case] if h == 0.3 else None,
-                "gains": gains,
+                "paper_max_modulus": PAPER_EIG.get(case) if h == 0.3 else None,
+                "gains": {k: v for k, v in gains.items() if k != "controller"},
+                "apex_regulation": "controller" in gains,
             }
             log(
                 f"  {case} {h:.1f} m: max |lambda| = {rm.max_modulus:.3f} at the loop's fixed "
                 f"point ({at_optimum.max_modulus:.3f} at the optimum), multi-hop "
                 f"{check['first_hop_ratio']:.3f} (first hop), {check['growth']:.3f} (growth "
                 f"over {check['hops_used']}: {verdict(check)})"
-                + (f" (paper {PAPER_EIG[case]})" if h == 0.3 else "")
+                + (f" (paper {PAPER_EIG[case]})" if h == 0.3 and case in PAPER_EIG else "")
             )
     results["eigenvalues"] = eig
     results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
@@ -388,7 +394,10 @@ def report_md(r: dict) -> str:
         lines += [
             "",
             f"PD on y for the single-spring robot: kp = {PD_GAINS['kp']:g} N/m, "
-            f"kd = {PD_GAINS['kd']:g} N s/m, tracking the optimal y(t).",
+            f"kd = {PD_GAINS['kd']:g} N s/m, tracking the optimal y(t). `double_regulated` (not",
+            "in the paper): the apex regulator on the double spring's open loop (each stance's",
+            f"force scaled at the apex, gains {REGULATED.apex_gain:g} / "
+            f"{REGULATED.apex_integral_gain:g}); its integral is a coordinate of the map.",
             "",
             "Against the paper (1.711 / 0.332 / 0.803 at 0.3 m): the ordering and the verdicts",
             "agree (the single-spring open loop is unstable, PD on y makes it stable, the double",

@@ -23,7 +23,7 @@ import hashlib
 
 import numpy as np
 
-VERSION = "2"  # 2: the regulated control
+VERSION = "3"  # 2: the regulated control; 3: one population for every control
 TARGET = 0.3  # [m]
 HOPS = 50
 DEFAULT_GRID = {
@@ -65,7 +65,9 @@ def sample_params(base, rng):
 
 
 def seed_of(task: dict) -> int:
-    blob = f"{task['robot']}/{task['control']}/{task['chunk']}".encode()
+    """The chunk's robots, the same for every control (the controls compared on one
+    population, robot by robot)."""
+    blob = f"{task['robot']}/{task['chunk']}".encode()
     return int.from_bytes(hashlib.sha256(blob).digest()[:4], "little")
 
 

@@ -3,7 +3,7 @@
     study design --out out/design                       # the default grid, 2 local workers
     study design --config my_grid.yaml --out DIR --workers 4
     study design --out DIR --scheduler tcp://10.0.0.5:8786   # a running Dask cluster
-    study robustness --out out/robustness               # the Monte Carlo, 10^4 robots
+    study robustness --out out/robustness               # the Monte Carlo, 10^4 robots each
     study calibrate --out out/calibrate                 # the fit to the paper's Table I
 
 The study expands its grid into tasks, runs them on a ``dask.distributed`` cluster (a

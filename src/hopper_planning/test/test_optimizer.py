@@ -151,7 +151,12 @@ def test_unreachable_clearance_reports_failure(models):
 def test_reproduce_writes_report_and_results(tmp_path, capsys):
     assert main(["--out", str(tmp_path), "--eigen-clearances", "0.3"]) == 0
     r = json.loads((tmp_path / "results.json").read_text())
-    assert set(r["eigenvalues"]) == {"single_open", "single_pd", "double_open"}
+    ev = r["eigenvalues"]
+    assert set(ev) == {"single_open", "single_pd", "double_open", "double_regulated"}
+    # the apex regulator makes the double spring's stable loop faster, its integral a coordinate
+    reg, open_ = ev["double_regulated"]["0.3"], ev["double_open"]["0.3"]
+    assert reg["section"][-1] == "regulator_integral" and reg["apex_regulation"]
+    assert reg["max_modulus"] < 0.8 * open_["max_modulus"] < 1.0
     assert set(r["models"]["double"]["table"]) == {"0.1", "0.2", "0.3", "0.4", "0.5"}
     md = (tmp_path / "report.md").read_text()
     assert "250.1" in md and "1.711" in md  # the paper's numbers beside ours
