@@ -164,9 +164,8 @@ def test_real_time_robot_whose_model_is_wrong_holds_the_height_asked_for(
 ):
     """1 kHz against the board emulator that simulates the robot as built (dampings ×1.5,
     k_s ×0.9) while the bridge's estimator and controller believe the model: over hops 15-30
-    the median apex within 2 mm of 0.3 m and every apex within 12 mm unless the board counted
-    the stall that moved it (its 1.6 times stronger stance loses up to 11 mm in an occasional
-    hop in real time, with every period answered; lockstep holds every apex within 2 mm)."""
+    the median apex within 2 mm of 0.3 m and every apex within 2 mm unless the board counted
+    the stall that moved it."""
     from hopper_description.parameters import config_dir
 
     built = str(config_dir() / "double_spring_as_built.yaml")
@@ -177,7 +176,7 @@ def test_real_time_robot_whose_model_is_wrong_holds_the_height_asked_for(
     true = [h for hop, h in true_apexes(s, after=14) if hop <= 30 and h is not None]
     assert len(true) >= 14, s["hops"]
     assert abs(np.median(true) - 0.3) <= 2e-3, true
-    bad = unexplained_apex_errors(s["hops"], 0.3, 0.012, after=14)
+    bad = unexplained_apex_errors(s["hops"], 0.3, 0.002, after=14)
     assert not bad, (bad, [(h["hop"], h["apex_clearance_true_m"]) for h in s["hops"]])
 
 

@@ -313,11 +313,16 @@ class PhaseEstimator:
             ev.append(("bottom_release", a, b))
         return ev
 
-    def _time_to_touchdown(self, u: float) -> float:
+    def _time_to_touchdown(self, t: float, u: float) -> float:
         """When the foot will reach the ground [s from now], from the current flight estimate
-        and the force held; NaN in stance or beyond the prediction horizon."""
+        and the force held; NaN in stance, beyond the prediction horizon, or within
+        ``min_flight`` of the lift-off (a stance that soon is the same hop: the lift-off was an
+        internal impact's shock, and a touchdown predicted then would restart the profile in
+        the middle of the stance)."""
         rows = self._gap_ahead.get(self.domain)
-        if rows is None:
+        if rows is None or (
+            self._t_liftoff is not None and t - self._t_liftoff < self.cfg.min_flight
+        ):
             return math.nan
         X = self._X9
         X[:6], X[6] = self.x, u
@@ -333,7 +338,7 @@ class PhaseEstimator:
             f[STOP] = -f.pop(BOTTOM)  # HopState.hardstop_force: < 0 at the lower end
         return EstimatorOutput(
             t=t,
-            time_to_touchdown=self._time_to_touchdown(u),
+            time_to_touchdown=self._time_to_touchdown(t, u),
             domain=d,
             confidence=float(self._weights[DOMAINS.index(d)]),
             x=x.copy(),

@@ -96,3 +96,19 @@ def test_touchdown_is_predicted_in_flight_to_a_fraction_of_a_period():
             assert abs(predicted - t_td_true) < 0.05 * PERIOD  # a steady prediction
         assert (i_td) * PERIOD <= t_td_true <= (i_td + 1) * PERIOD + 1e-6
     assert all(np.isnan(r[3].time_to_touchdown) for r in rows if r[3].domain.stance)
+
+
+def test_no_touchdown_is_predicted_within_min_flight_of_a_lift_off():
+    # A lift-off this soon may be an internal impact's shock in a long stance: a touchdown
+    # predicted then (the foot is still at the ground) would restart the profile mid-stance.
+    rows = run("full", seconds=1.2)
+    i_td = next(i for i in range(1, len(rows)) if rows[i][2] > rows[i - 1][2])
+    _d, x, _h, out = rows[i_td - 3]  # a flight three periods before a touchdown
+    assert np.isfinite(out.time_to_touchdown)
+    est = PhaseEstimator(MODEL, EstimatorConfig(period=PERIOD))
+    est.reset(x, out.domain)
+    t = out.t
+    est._t_liftoff = t - 0.5 * est.cfg.min_flight  # the same state, right after a lift-off
+    assert np.isnan(est._time_to_touchdown(t, HOLD))
+    est._t_liftoff = t - 1.5 * est.cfg.min_flight  # ... and after a real flight
+    assert est._time_to_touchdown(t, HOLD) == pytest.approx(out.time_to_touchdown, abs=PERIOD)

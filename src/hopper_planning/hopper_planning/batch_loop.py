@@ -119,6 +119,7 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
             ttd = np.nan
             if not stance:
                 tf, zf, vf = t, gap, rate
+            if not stance and t - t_liftoff >= min_flight:  # (the estimator's rule)
                 for j in range(ahead.shape[0]):
                     acc = 0.0
                     for i in range(kernel.NX):
