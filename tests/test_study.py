@@ -79,6 +79,9 @@ def test_robustness_study_small_population(ros_env, tmp_path):
     assert reg["hopping_fraction"] == 1.0, reg
     assert abs(reg["steady_error_mm_median"]) <= 0.5 and reg["steady_error_mm_p90"] <= 2.0, reg
     assert ol["steady_error_mm_p90"] > 10.0, ol
+    # from 5 cm low the regulator brings them within 2 mm (the open loop has no such row)
+    assert reg["settle_hops_median"] <= 10 and reg["settled_within_10_fraction"] >= 0.9, reg
+    assert "settle_hops_median" not in ol
     # the single spring's hop leaves no stroke to regulate with: the same robots as PD
     assert a["single_regulated"]["hopping_fraction"] == a["single_pd"]["hopping_fraction"], a
     report = (out / "report.md").read_text()

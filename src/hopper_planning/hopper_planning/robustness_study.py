@@ -23,9 +23,12 @@ import hashlib
 
 import numpy as np
 
-VERSION = "3"  # 2: the regulated control; 3: one population for every control
+VERSION = "3"  # 2: the regulated control; 3: one population for every control, the wrong start
 TARGET = 0.3  # [m]
 HOPS = 50
+# The regulated robots once more from an apex this far [m] below the target, for this many hops:
+# how many hops until every apex stays within SETTLE [m] of the target.
+WRONG_START, WRONG_START_HOPS, SETTLE = -0.05, 20, 2e-3
 DEFAULT_GRID = {
     "robot": ["double", "single"],
     "control": ["open", "pd", "regulated"],
@@ -104,6 +107,16 @@ def run_point(task: dict) -> dict:
         **gains,
     )
     per = summarize(apex, status)
+    settle = np.full(n, np.nan)
+    if control == "regulated" and regulates(model, traj):
+        x0 = np.array(traj.apex_state, float)
+        x0[0] += WRONG_START  # the whole robot lower at the apex: a lower apex, same motion
+        low, low_status = run_loops(
+            [HopperModel(p) for p in params], traj, delays=delays, noise=noise,
+            seeds=rng.integers(0, 2**31, n), hops=WRONG_START_HOPS, x0=x0,
+            traj_params=model.params, regulated=True, **gains,
+        )  # fmt: skip
+        settle = settle_hops(low, low_status)
     return {
         "samples": n,
         **aggregate(per),
@@ -112,6 +125,7 @@ def run_point(task: dict) -> dict:
         "steady_error_m": _nan_list(per["steady_error_m"]),
         "spread_m": _nan_list(per["spread_m"]),
         "lambda": _nan_list(per["lambda"]),
+        "settle_hops": _nan_list(settle),
         "errors": {
             k: [getattr(p, k) / getattr(model.params, k) - 1.0 for p in params]
             for k in ERRORS
@@ -134,6 +148,30 @@ def summarize(apex: np.ndarray, status: np.ndarray) -> dict:
         spread = np.where(full, tail.std(axis=1), np.nan)
     lam = np.array([eigen_estimate(a) for a in apex])
     return {"hopping": hopping, "steady_error_m": steady, "spread_m": spread, "lambda": lam}
+
+
+def regulates(model, traj) -> bool:
+    """Whether the apex regulator acts on this hop (it leaves a hop without stroke room as it
+    is: the single spring's)."""
+    from hopper_control.controller import ControllerConfig, PlaybackController
+    from hopper_description.actuator import ActuatorLimits
+
+    cc = ControllerConfig(apex_regulation=True)
+    return PlaybackController(traj, ActuatorLimits(model.params, thermal=False), cc).regulable
+
+
+def settle_hops(apex: np.ndarray, status: np.ndarray, tol: float = SETTLE) -> np.ndarray:
+    """Per sample: the hops before every later apex stays within ``tol`` [m] of the target
+    (0: from the first); NaN if the robot stopped hopping or never settled."""
+    out = np.full(len(apex), np.nan)
+    for i, (a, st) in enumerate(zip(apex, status, strict=True)):
+        if st != 0 or not np.isfinite(a).all():
+            continue
+        off = np.flatnonzero(np.abs(a - TARGET) > tol)
+        n = int(off[-1]) + 1 if len(off) else 0
+        if n < len(a):
+            out[i] = n
+    return out
 
 
 def eigen_estimate(apex: np.ndarray, hops: int = 20, floor: float = 2e-4) -> float:
@@ -165,6 +203,21 @@ def aggregate(per: dict) -> dict:
         else float("nan"),
         "spread_mm_median": 1e3 * med(per["spread_m"][ok]),
         "lambda_median": med(lam),
+        **_settling(per),
+    }
+
+
+def _settling(per: dict) -> dict:
+    """From the wrong start (the regulated rows): the median and p90 of the hops to settle
+    and the share of the robots that settled within 10 hops (NaN hops count as not)."""
+    s = per.get("settle_hops")
+    if s is None or not np.isfinite(s).any():
+        return {}
+    done = np.where(np.isfinite(s), s, np.inf)
+    return {
+        "settle_hops_median": float(np.median(done)),
+        "settle_hops_p90": float(np.percentile(done, 90)),
+        "settled_within_10_fraction": float((done <= 10).mean()),
     }
 
 
@@ -176,11 +229,11 @@ def _cases(rows: list[dict]) -> dict:
             continue
         c = out.setdefault((r["robot"], r["control"]), {k: [] for k in _PER})
         for k in _PER:
-            c[k] += r[k]
+            c[k] += r.get(k, [None] * len(r["delay"]))
     return out
 
 
-_PER = ("delay", "hopping", "steady_error_m", "spread_m", "lambda")
+_PER = ("delay", "hopping", "steady_error_m", "spread_m", "lambda", "settle_hops")
 
 
 def _arrays(c: dict) -> dict:
@@ -191,6 +244,7 @@ def _arrays(c: dict) -> dict:
         "steady_error_m": f(c["steady_error_m"]),
         "spread_m": f(c["spread_m"]),
         "lambda": f(c["lambda"]),
+        "settle_hops": f(c["settle_hops"]),
     }
 
 
@@ -242,6 +296,15 @@ def figures(rows: list[dict], out) -> list[str]:
     return [name]
 
 
+def _settle_cell(v: dict) -> str:
+    if "settle_hops_median" not in v:
+        return ""
+    return (
+        f"{v['settle_hops_median']:.0f} ({v['settle_hops_p90']:.0f}), "
+        f"{100 * v['settled_within_10_fraction']:.1f} %"
+    )
+
+
 def report(rows: list[dict], out, figs: list[str]) -> str:
     a = answer(rows)
     failed = [r for r in rows if not r.get("ok")]
@@ -257,8 +320,10 @@ def report(rows: list[dict], out, figs: list[str]) -> str:
         *[f"![{f}]({f})" for f in figs],
         "",
         "| robot, control | samples | keep hopping | by delay 0/1/2/3 | steady apex error "
-        "median (p90 of its size) [mm] | apex spread median [mm] | λ modulus median |",
-        "|---|---|---|---|---|---|---|",
+        "median (p90 of its size) [mm] | apex spread median [mm] | λ modulus median | "
+        f"from {-100 * WRONG_START:.0f} cm low: hops to {1e3 * SETTLE:.0f} mm, median (p90), "
+        "within 10 |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for case, v in a.items():
         by = " / ".join(f"{100 * v['hopping_fraction_by_delay'].get(str(d), np.nan):.0f} %"
@@ -266,7 +331,7 @@ def report(rows: list[dict], out, figs: list[str]) -> str:
         lines.append(
             f"| {case.replace('_', ', ')} | {v['samples']} | {100 * v['hopping_fraction']:.1f} % "
             f"| {by} | {v['steady_error_mm_median']:.2f} ({v['steady_error_mm_p90']:.2f}) | "
-            f"{v['spread_mm_median']:.2f} | {v['lambda_median']:.2f} |"
+            f"{v['spread_mm_median']:.2f} | {v['lambda_median']:.2f} | {_settle_cell(v)} |"
         )
     if failed:
         lines += ["", "Failed tasks:", ""]
