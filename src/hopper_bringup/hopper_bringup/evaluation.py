@@ -170,10 +170,12 @@ class RunEvaluation:
 
     def target_held(self, after_hop: int = 5, tolerance: float = 0.01) -> dict:
         """Whether every apex after ``after_hop`` is within ``tolerance`` [m] of its target
-        (the true apex where known, else the estimate)."""
+        (the true apex where known, else the estimate); a switch of the target starts a
+        transient of its own, so are the ``after_hop`` hops after it."""
         errors = []
         for r in self.hops():
-            if r["hop"] <= after_hop:
+            hop = r["hop"]
+            if hop <= after_hop or any(h < hop <= h + after_hop for h in self.switches):
                 continue
             h = r["apex_clearance_true_m"]
             h = r["apex_clearance_est_m"] if h is None else h

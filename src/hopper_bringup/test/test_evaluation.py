@@ -62,6 +62,10 @@ def test_per_hop_table_and_target_held():
     held = ev.target_held(after_hop=0, tolerance=0.005)
     assert not held["held"]  # hop 3 reaches 0.33 against 0.35
     assert held["max_abs_error_m"] == pytest.approx(0.02, abs=1e-9)
+    # A switch starts a transient of its own: hop 3 is left out like the first hop.
+    settled = ev.target_held(after_hop=1, tolerance=0.005)
+    assert settled["hops_checked"] == 2  # hops 2 and 4: 0.32 - 0.3, 0.34 - 0.35
+    assert settled["mean_error_m"] == pytest.approx(0.005, abs=1e-9)
     ev2 = RunEvaluation(0.32, events_from_samples=True)
     feed(ev2, hops=3)
     ok = ev2.target_held(after_hop=0, tolerance=0.0101)
