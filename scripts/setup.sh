@@ -5,7 +5,8 @@
 #   2. create .venv and install the pinned requirements.lock into it (the venv prefix is the
 #      ROS "underlay": the wheels put share/ and lib/ there),
 #   3. rewrite the two build-machine paths baked into the wheels' CMake files,
-#   4. colcon build the workspace into install/ and compile the simulator kernel (numba).
+#   4. colcon build the workspace into install/ and compile the simulator kernel and the
+#      control loop (numba).
 #
 # Every step is skipped when its inputs have not changed (stamps in .venv/ and build/), so a
 # second run with nothing changed takes a few seconds.
@@ -84,10 +85,11 @@ if [ ! -f install/setup.bash ] || [ "$(cat build/.src-hash 2>/dev/null)" != "$sr
   colcon build --symlink-install --event-handlers console_cohesion- \
     --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$venv/bin/python" >&2 ||
     { log "colcon build failed (see log/latest_build)"; exit 1; }
-  # 5. compile the simulator's kernel into numba's cache (beside its source), once per change
-  log "compiling the simulator kernel (numba cache)"
-  bash -c 'source scripts/env.sh && python -m hopper_sim.fast' ||
-    { log "compiling the simulator kernel failed"; exit 1; }
+  # 5. compile the simulator's kernel, the estimator's period and the controller's law into
+  #    numba's cache (beside their source), once per change
+  log "compiling the simulator kernel and the control loop (numba cache)"
+  bash -c 'source scripts/env.sh && python -m hopper_sim.fast && python -m hopper_control.compiled' ||
+    { log "compiling the simulator kernel or the control loop failed"; exit 1; }
   echo "$src_hash" > build/.src-hash
 fi
 log "ready: source scripts/env.sh to use the workspace by hand"

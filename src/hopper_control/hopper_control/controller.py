@@ -34,6 +34,9 @@ class Source(IntEnum):
     MANUAL = 6
 
 
+SOURCES = tuple(Source)  # by value (no enum lookup in a period)
+
+
 @dataclass
 class Command:
     force: float  # [N]
@@ -107,8 +110,12 @@ class PlaybackController:
         trajectory: TrajectoryFile | None,
         limits: ActuatorLimits,
         config: ControllerConfig | None = None,
+        compiled: bool = True,
     ):
+        """``compiled``: the law of a period compiled (numba); False runs its source in
+        Python."""
         self.cfg = config or ControllerConfig()
+        self._law = compiled_law() if compiled else period_command
         if trajectory is None and not self.cfg.zero_current:
             raise ValueError("a trajectory is needed unless the controller holds zero current")
         self.traj = trajectory
@@ -223,14 +230,13 @@ class PlaybackController:
         if self.cfg.zero_current:
             return Command(0.0, 0.0, 0.0, Source.MANUAL)
         c, tr = self.cfg, self.traj
-        tau, self._restart = since_restart(
-            tau, stance, self._restart, tr.duration, c.standing_restart
-        )
-        ff, fb, source = playback_command(
-            tau, y, yd, time_to_touchdown, c.actuation_delay, c.period,
-            self.locked_before_touchdown, *self._profile,
+        ff, fb, source, self._restart = self._law(
+            tau, stance, self._restart, c.standing_restart, y, yd, time_to_touchdown,
+            c.actuation_delay, c.period, self.locked_before_touchdown, tr.step, tr.u, tr.y_ref,
+            tr.yd_ref, tr.duration, tr.hold_force, self.actuated_end, c.kp, c.kd,
+            c.lock_pulse_force, c.lock_pulse_duration, self.stance_end, self.scale,
         )  # fmt: skip
-        return Command(self._sat(ff + fb), ff, fb, Source(source))
+        return Command(self._sat(ff + fb), ff, fb, SOURCES[source])
 
     @property
     def _profile(self) -> tuple:
@@ -241,11 +247,6 @@ class PlaybackController:
             self.actuated_end, c.kp, c.kd, c.lock_pulse_force, c.lock_pulse_duration,
             self.stance_end, self.scale,
         )  # fmt: skip
-
-    def _at(self, tau: float, y: float, yd: float, ahead: float = 0.0) -> Command:
-        """The profile's command at ``tau`` [s] since touchdown (:func:`profile_command`)."""
-        ff, fb, source = profile_command(tau, y, yd, ahead, *self._profile)
-        return Command(self._sat(ff + fb), ff, fb, Source(source))
 
     def check_timeout(self, now: float) -> Command | None:
         """The safe stop, once, when no state came for ``state_timeout`` [s] of wall time."""
@@ -322,6 +323,41 @@ def since_restart(tau, stance, restart, duration, standing_restart):
     if stance and tau - restart > duration + standing_restart:
         restart = tau
     return tau - restart, restart
+
+
+def period_command(
+    tau, stance, restart, standing_restart, y, yd, time_to_touchdown, delay, period,
+    locked_before_touchdown, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd,
+    lock_force, lock_duration, stance_end, scale,
+):  # fmt: skip
+    """``(feedforward, feedback, source, restart)``: one period of the law
+    (:meth:`PlaybackController.command`), :func:`since_restart` then
+    :func:`playback_command`."""
+    tau, restart = since_restart(tau, stance, restart, duration, standing_restart)
+    ff, fb, source = playback_command(
+        tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown, step, u, y_ref,
+        yd_ref, duration, hold, actuated_end, kp, kd, lock_force, lock_duration, stance_end,
+        scale,
+    )  # fmt: skip
+    return ff, fb, source, restart
+
+
+_COMPILED = None
+
+
+def compiled_law():
+    """:func:`period_command` compiled (numba, cached beside this file), from its source."""
+    global _COMPILED
+    if _COMPILED is None:
+        from .compiled import compiled
+
+        interp = compiled(_interp)
+        profile = compiled(profile_command, _interp=interp)
+        _COMPILED = compiled(
+            period_command, cache=True, since_restart=compiled(since_restart),
+            playback_command=compiled(playback_command, profile_command=profile),
+        )  # fmt: skip
+    return _COMPILED
 
 
 def playback_command(

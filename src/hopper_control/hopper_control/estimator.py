@@ -29,6 +29,31 @@ DOMAINS = tuple(Domain)
 TENSILE_N = 1.0  # [N] contact forces below -TENSILE_N count against a domain
 EVENT_NAMES = ("touchdown", "liftoff", "unlock", "lock", "apex", "bottom_strike", "bottom_release")
 
+# The state of the filter between periods, in two arrays (what a compiled period reads and
+# writes), slot by slot. Floats: the estimate, the times of the last touchdown and lift-off,
+# of the candidate domain's first win, the momentum of the last period, the last flight
+# estimate of the foot (time, height, velocity), the posterior weight of each domain. A time
+# or value not known yet is NaN.
+F_X, F_T_TOUCHDOWN, F_T_LIFTOFF, F_CANDIDATE_T, F_P_PREV = 0, 6, 7, 8, 9
+F_FLIGHT_T, F_FLIGHT_Z, F_FLIGHT_V, F_WEIGHTS = 10, 11, 12, 13
+# Integers: the domain (its index in DOMAINS), the candidate domain and its wins in a row, the
+# hop count, whether the next apex is armed, the domain before the period, its events (bits
+# in EVENT_ORDER).
+I_DOMAIN, I_CANDIDATE, I_CANDIDATE_COUNT, I_HOP_INDEX, I_APEX_ARMED = 0, 1, 2, 3, 4
+I_PREV_DOMAIN, I_EVENTS, I_SIZE = 5, 6, 7
+# The period's outputs besides the state.
+O_TIME_TO_TOUCHDOWN, O_FOOT_HEIGHT, O_GROUND_FORCE, O_HARDSTOP_FORCE, O_ENERGY, O_SIZE = range(6)
+# The configuration's scalars.
+C_LOG_STAY, C_LOG_MOVE, C_MIN_FLIGHT, C_PERIOD, C_FOOT_OFFSET, C_MIN_DWELL = range(6)
+C_ENERGY_0, C_SIZE = 6, 7
+# The columns of a domain's row: stance, locked, at the bottom, its number of contacts, the
+# index among them of the ground and of the stop (or the bottom: the same force, the other
+# sign), -1 where it has none.
+D_STANCE, D_LOCKED, D_BOTTOM, D_CONTACTS, D_GROUND_AT, D_STOP_AT = range(6)
+# The events in the order a period reports them (the apex after the domain's change).
+EVENT_ORDER = ("touchdown", "liftoff", "unlock", "lock", "bottom_strike", "bottom_release", "apex")
+E_TOUCHDOWN, E_LIFTOFF, E_UNLOCK, E_LOCK, E_BOTTOM_STRIKE, E_BOTTOM_RELEASE, E_APEX = range(7)
+
 
 @dataclass
 class EstimatorConfig:
@@ -44,7 +69,7 @@ class EstimatorConfig:
     predict_periods: int = 8  # how far ahead a touchdown is predicted [periods]
 
 
-@dataclass
+@dataclass(slots=True)
 class EstimatorOutput:
     t: float
     domain: Domain
@@ -67,7 +92,10 @@ class PhaseEstimator:
     noise), so a period costs a few small matrix-vector products per domain.
     """
 
-    def __init__(self, model: HopperModel, config: EstimatorConfig | None = None):
+    def __init__(
+        self, model: HopperModel, config: EstimatorConfig | None = None, compiled: bool = True
+    ):
+        """``compiled``: the period compiled (numba); False runs the same source in Python."""
         self.model = model
         self.cfg = cfg = config or EstimatorConfig()
         h = cfg.period
@@ -135,21 +163,20 @@ class PhaseEstimator:
         ground = model.contacts[GROUND]
         self._foot_row, self._foot_offset = ground.row, ground.offset
         # Touchdown prediction in flight: the foot's gap after j = 1..J periods of the flight's
-        # exact flow with the force held, as rows on (x, u, du/dt, 1).
+        # exact flow with the force held, as rows on (x, u, du/dt, 1) (zero for a stance).
         J = cfg.predict_periods
-        self._gap_ahead = {}
-        for d in DOMAINS:
+        self._gap_ahead = np.zeros((len(DOMAINS), J, 9))
+        for i, d in enumerate(DOMAINS):
             if d.stance:
                 continue
             Ab, _ = model.augmented_flow(d)
             E = scipy.linalg.expm(Ab * h)
-            rows, Ej = [], np.eye(9)
-            for _ in range(J):
+            Ej = np.eye(9)
+            for j in range(J):
                 Ej = E @ Ej
-                rows.append(ground.gap_row() @ Ej)
-            self._gap_ahead[d] = np.array(rows)
-        self._X9 = np.zeros(9)
-        self._X9[8] = 1.0
+                self._gap_ahead[i, j] = ground.gap_row() @ Ej
+        self._tables(model)
+        self._period = compiled_period() if compiled else estimator_period
         self.reset()
 
     def _fuse(self, H: np.ndarray):
@@ -195,165 +222,145 @@ class PhaseEstimator:
         self._log_move = math.log((1 - self.cfg.stay_prob) / (nd - 1))
 
     def reset(self, x0=None, domain: Domain = Domain.FLIGHT_LOCKED):
-        self.x = None if x0 is None else np.asarray(x0, float).copy()
-        self.domain = Domain(domain)
-        self._candidate, self._candidate_count = self.domain, 0
-        self._candidate_t = 0.0
-        self._weights = np.array([1.0 if d == self.domain else 0.0 for d in DOMAINS])
-        self.hop_index = 0
-        self.t_touchdown: float | None = None
-        self._p_prev: float | None = None
-        self._apex_armed = True  # one apex per flight: re-armed at lift-off
-        self._t_liftoff: float | None = None
-        self._flight_prev: tuple[float, float, float] | None = None  # t, foot height, velocity
+        fs, ist = self._fs, self._ist
+        fs[:] = 0.0
+        ist[:] = 0
+        self._started = x0 is not None
+        if x0 is not None:
+            fs[F_X : F_X + 6] = np.asarray(x0, float)[:6]
+        ist[I_DOMAIN] = ist[I_CANDIDATE] = DOMAINS.index(Domain(domain))
+        fs[F_CANDIDATE_T] = 0.0
+        fs[F_WEIGHTS + ist[I_DOMAIN]] = 1.0
+        # None of these yet: NaN (every comparison with it is False, as the rules need)
+        fs[F_T_TOUCHDOWN] = fs[F_T_LIFTOFF] = fs[F_P_PREV] = fs[F_FLIGHT_T] = math.nan
+        ist[I_APEX_ARMED] = 1  # one apex per flight: re-armed at lift-off
+
+    # -- the state, named ---------------------------------------------------------------------
+    @property
+    def x(self) -> np.ndarray | None:
+        """The estimated state (q, q') [m, m/s] (a view: copy to keep it); None before the
+        first sample."""
+        return self._fs[F_X : F_X + 6] if self._started else None
+
+    @x.setter
+    def x(self, value):
+        self._fs[F_X : F_X + 6] = value
+        self._started = True
 
     @property
-    def prob(self) -> dict[Domain, float]:
-        """Posterior weight of each domain at the last update."""
-        return dict(zip(DOMAINS, self._weights.tolist(), strict=True))
+    def domain(self) -> Domain:
+        return DOMAINS[self._ist[I_DOMAIN]]
+
+    @property
+    def hop_index(self) -> int:
+        return int(self._ist[I_HOP_INDEX])
+
+    @property
+    def t_touchdown(self) -> float | None:
+        """[s] of the last detected touchdown, None before the first."""
+        t = self._fs[F_T_TOUCHDOWN]
+        return None if math.isnan(t) else float(t)
+
+    @t_touchdown.setter
+    def t_touchdown(self, t: float | None):
+        self._fs[F_T_TOUCHDOWN] = math.nan if t is None else t
+
+    @property
+    def _t_liftoff(self) -> float | None:
+        t = self._fs[F_T_LIFTOFF]
+        return None if math.isnan(t) else float(t)
+
+    @_t_liftoff.setter
+    def _t_liftoff(self, t: float | None):
+        self._fs[F_T_LIFTOFF] = math.nan if t is None else t
+
+    @property
+    def _apex_armed(self) -> bool:
+        return bool(self._ist[I_APEX_ARMED])
+
+    @_apex_armed.setter
+    def _apex_armed(self, armed: bool):
+        self._ist[I_APEX_ARMED] = int(armed)
 
     # -- main ---------------------------------------------------------------------------------
     def predict(self, u: float):
         """A period without a measurement (a sample lost on the way): propagate the estimate
         through the current domain's flow, so the next update starts at the right time."""
-        if self.x is None or not math.isfinite(u):
+        if not self._started or not math.isfinite(u):
             return
-        i = DOMAINS.index(self.domain)
+        i = self._ist[I_DOMAIN]
         self.x = self._Fs[i] @ self.x + self._gus[i] * u + self._g0s[i]
 
     def update(self, t: float, pos, vel, u: float) -> EstimatorOutput:
         """One period: measured positions/velocities (NaN where not measured), and the motor
         force u that acted during the period that just ended."""
-        z = np.concatenate([np.asarray(pos, float), np.asarray(vel, float)])[self._mask]
-        if self.x is None:  # first sample: start from the measurement
+        p, v = self._pos, self._vel
+        p[:], v[:] = pos, vel
+        if not self._started:  # first sample: start from the measurement
             x = np.zeros(6)
-            x[np.flatnonzero(self._mask)] = z
+            x[self._meas] = np.concatenate([p, v])[self._meas]
             self.x = x
-        if not np.all(np.isfinite(z)) or not math.isfinite(u):
-            return self._output(t, 0.0, [])  # a bad sample: keep the estimate, no update
-        v, nz = self._v, self._nz
-        v[:6], v[6], v[7 : 7 + nz] = self.x, u, z
-        out = (self._W @ v).reshape(len(DOMAINS), self._rows)
-        xu = out[:, :6]
-        innov = out[:, 6 : 6 + nz]
-        ll = self._consts - 0.5 * np.einsum("di,di->d", innov, innov)
-        ll -= (np.clip(out[:, 6 + nz :], 0.0, 50.0) * self._pen_mask).sum(1)
-        cur = DOMAINS.index(self.domain)
-        ll += self._log_move
-        ll[cur] += self._log_stay - self._log_move
-        ib = int(np.argmax(ll))
-        best = DOMAINS[ib]
-        w = np.exp(ll - ll[ib])
-        self._weights = w / w.sum()
-        # Hysteresis: a new domain must win min_dwell periods in a row.
+        self._period(
+            t, p, v, u, self._meas, self._W, self._consts, self._pen_mask, self._Lpad,
+            self._gap_ahead, self._foot_row, self._mom_row, self._energy_Q, self._energy_g,
+            self._dom, self._c, self._v, self._res, self._work, self._fs, self._ist, self._out,
+        )  # fmt: skip
+        return self._output(t)
+
+    def _output(self, t: float) -> EstimatorOutput:
+        fs, ist, o = self._fs.tolist(), self._ist.tolist(), self._out.tolist()  # Python numbers
+        i = ist[I_DOMAIN]
+        d = DOMAINS[i]
         events = []
-        if best != self.domain:
-            if best == self._candidate:
-                self._candidate_count += 1
-            else:
-                self._candidate, self._candidate_count, self._candidate_t = best, 1, t
-            if self._candidate_count >= self.cfg.min_dwell:
-                events = self._transition(self.domain, best, t)
-                self.domain = best
-                self._candidate_count = 0
-        else:
-            self._candidate, self._candidate_count = best, 0
-        self.x = xu[DOMAINS.index(self.domain)].copy()
-        if not self.domain.stance and not best.stance:  # not while a touchdown is pending
-            zf = float(self._foot_row @ self.x[:3]) + self._foot_offset
-            if zf >= 0.0:  # the last flight estimate with the foot still above the ground
-                self._flight_prev = (t, zf, float(self._foot_row @ self.x[3:]))
-        # Apex: total momentum crosses zero going down, in flight.
-        p_now = self.model.momentum(self.x[3:])
-        if (
-            self._apex_armed
-            and not self.domain.stance
-            and self._p_prev is not None
-            and self._p_prev > 0 >= p_now
-        ):
-            # Once per flight: a robot held at rest crosses zero momentum with every noise sample.
-            events.append(("apex", self.domain, self.domain))
-            self._apex_armed = False
-        self._p_prev = p_now
-        return self._output(t, u, events)
-
-    def _transition(self, a: Domain, b: Domain, t: float):
-        ev = []
-        if (
-            not a.stance
-            and b.stance
-            and self._t_liftoff is not None
-            and (t - self._t_liftoff < self.cfg.min_flight)
-        ):
-            # Back on the ground right after a lift-off: the lift-off was the shock of an
-            # internal impact, not a flight. Same hop, no time reset.
-            pass
-        elif not a.stance and b.stance:
-            self.hop_index += 1
-            # The touchdown happened before the dwell confirmed it: extrapolate the last
-            # flight estimate of the foot to the ground, within the periods since then.
-            t_td = self._candidate_t
-            if self._flight_prev is not None:
-                t_td = touchdown_time(*self._flight_prev, t, t_td)
-            self.t_touchdown = t_td
-            ev.append(("touchdown", a, b))
-        if a.stance and not b.stance:
-            self._t_liftoff = t
-            self._apex_armed = True
-            ev.append(("liftoff", a, b))
-        if a.locked and not b.locked:
-            ev.append(("unlock", a, b))
-        if not a.locked and b.locked:
-            ev.append(("lock", a, b))
-        a_bottom = BOTTOM in contacts_of(a)
-        b_bottom = BOTTOM in contacts_of(b)
-        if not a_bottom and b_bottom:
-            ev.append(("bottom_strike", a, b))
-        if a_bottom and not b_bottom:
-            ev.append(("bottom_release", a, b))
-        return ev
-
-    def _time_to_touchdown(self, t: float, u: float) -> float:
-        """When the foot will reach the ground [s from now], from the current flight estimate
-        and the force held; NaN in stance, beyond the prediction horizon, or within
-        ``min_flight`` of the lift-off (a stance that soon is the same hop: the lift-off was an
-        internal impact's shock, and a touchdown predicted then would restart the profile in
-        the middle of the stance)."""
-        rows = self._gap_ahead.get(self.domain)
-        if rows is None or (
-            self._t_liftoff is not None and t - self._t_liftoff < self.cfg.min_flight
-        ):
-            return math.nan
-        X = self._X9
-        X[:6], X[6] = self.x, u
-        gap_now = float(self._foot_row @ self.x[:3]) + self._foot_offset
-        return predicted_touchdown(rows @ X, gap_now, self.cfg.period)
-
-    def _output(self, t, u, events) -> EstimatorOutput:
-        m, x, d = self.model, self.x, self.domain
-        Lb = self._f[d][8]
-        lam = Lb[:, :6] @ x + Lb[:, 6] * u + Lb[:, 8] if len(Lb) else []
-        f = dict(zip(contacts_of(d), lam, strict=True))
-        if BOTTOM in f:
-            f[STOP] = -f.pop(BOTTOM)  # HopState.hardstop_force: < 0 at the lower end
+        bits = ist[I_EVENTS]
+        if bits:
+            a = DOMAINS[ist[I_PREV_DOMAIN]]
+            for k, name in enumerate(EVENT_ORDER):
+                if bits >> k & 1:
+                    events.append((name, d, d) if k == E_APEX else (name, a, d))
         return EstimatorOutput(
-            t=t,
-            time_to_touchdown=self._time_to_touchdown(t, u),
-            domain=d,
-            confidence=float(self._weights[DOMAINS.index(d)]),
-            x=x.copy(),
-            hop_index=self.hop_index,
-            time_since_touchdown=(t - self.t_touchdown)
-            if self.t_touchdown is not None
-            else math.nan,
-            foot_height=0.0
-            if d.stance
-            else max(0.0, float(self._foot_row @ x[:3]) + self._foot_offset),
-            ground_force=max(0.0, float(f.get(GROUND, 0.0))),
-            hardstop_force=float(f.get(STOP, 0.0)),
-            energy=m.total_energy(x),
-            events=events,
+            t,
+            d,
+            fs[F_WEIGHTS + i],
+            self._fs[F_X : F_X + 6].copy(),
+            ist[I_HOP_INDEX],
+            t - fs[F_T_TOUCHDOWN],  # NaN before the first touchdown
+            o[O_TIME_TO_TOUCHDOWN],
+            o[O_FOOT_HEIGHT],
+            o[O_GROUND_FORCE],
+            o[O_HARDSTOP_FORCE],
+            o[O_ENERGY],
+            events,
         )
+
+    def _tables(self, model: HopperModel):
+        """What :func:`estimator_period` reads: each domain's contacts as numbers, the scalars
+        of the configuration, and its state and work arrays."""
+        cfg = self.cfg
+        self._dom = np.zeros((len(DOMAINS), 6), np.int64)
+        for i, d in enumerate(DOMAINS):
+            cs = contacts_of(d)
+            self._dom[i] = (
+                d.stance,
+                d.locked,
+                BOTTOM in cs,
+                len(cs),
+                cs.index(GROUND) if GROUND in cs else -1,
+                cs.index(STOP) if STOP in cs else (cs.index(BOTTOM) if BOTTOM in cs else -1),
+            )
+        self._c = np.zeros(C_SIZE)
+        self._c[C_LOG_STAY], self._c[C_LOG_MOVE] = self._log_stay, self._log_move
+        self._c[C_MIN_FLIGHT], self._c[C_PERIOD] = cfg.min_flight, cfg.period
+        self._c[C_FOOT_OFFSET], self._c[C_MIN_DWELL] = self._foot_offset, cfg.min_dwell
+        self._energy_Q, self._energy_g, self._c[C_ENERGY_0] = model.energy_form
+        self._mom_row = np.ascontiguousarray(model.M[0])
+        self._meas = np.flatnonzero(self._mask).astype(np.int64)
+        self._res = np.zeros(self._W.shape[0])
+        self._work = np.zeros(len(DOMAINS) + cfg.predict_periods)
+        self._fs = np.zeros(F_WEIGHTS + len(DOMAINS))
+        self._ist = np.zeros(I_SIZE, np.int64)
+        self._out = np.zeros(O_SIZE)
+        self._pos, self._vel = np.zeros(3), np.zeros(3)
 
 
 class SampleEstimator:
@@ -419,6 +426,198 @@ class SampleEstimator:
         self.counts["events"] += len(out.events)
         self.last = out
         return out, False
+
+
+# One period of the filter as a plain function of numbers and arrays: the estimator calls it
+# compiled (:func:`compiled_period`), a study compiles the touchdown rules below into its loop.
+def estimator_period(
+    t, pos, vel, u, meas, W, consts, pen_mask, Lpad, gap_ahead, foot_row, mom_row, energy_Q,
+    energy_g, dom, c, v, res, work, fs, ist, out,
+):  # fmt: skip
+    """One period at time ``t`` [s] on the sample (``pos`` [m], ``vel`` [m/s], the measured
+    coordinates ``meas`` of the six) and the force ``u`` [N] that acted: every domain's
+    filter step (the fused rows ``W`` on ``v = (x, u, z, 1)`` into ``res``), the winning
+    domain with its hysteresis and events, the apex, and the outputs (``out``, O_*). The
+    state is ``fs`` (F_*) and ``ist`` (I_*); ``work`` holds the likelihoods and the gaps
+    ahead. A sample with a NaN keeps the estimate (outputs with zero force)."""
+    nd = consts.shape[0]
+    rows = W.shape[0] // nd
+    nz, nv = meas.shape[0], v.shape[0]
+    ist[I_EVENTS] = 0
+    ist[I_PREV_DOMAIN] = ist[I_DOMAIN]
+    ok = math.isfinite(u)
+    for j in range(nz):
+        k = meas[j]
+        zj = pos[k] if k < 3 else vel[k - 3]
+        ok = ok and math.isfinite(zj)
+        v[7 + j] = zj
+    if ok:
+        for i in range(6):
+            v[i] = fs[F_X + i]
+        v[6] = u
+        for r in range(W.shape[0]):
+            acc = 0.0
+            for j in range(nv):
+                acc += W[r, j] * v[j]
+            res[r] = acc
+        best = _winner(res, rows, nz, consts, pen_mask, c, work, fs, ist)
+        _hysteresis(best, t, dom, c, fs, ist)
+        d = ist[I_DOMAIN]
+        for i in range(6):
+            fs[F_X + i] = res[d * rows + i]
+        if not dom[d, D_STANCE] and not dom[best, D_STANCE]:  # not while a touchdown is pending
+            zf = _dot3(foot_row, fs, F_X) + c[C_FOOT_OFFSET]
+            if zf >= 0.0:  # the last flight estimate with the foot still above the ground
+                fs[F_FLIGHT_T], fs[F_FLIGHT_Z] = t, zf
+                fs[F_FLIGHT_V] = _dot3(foot_row, fs, F_X + 3)
+        # Apex: total momentum crosses zero going down, in flight; once per flight (a robot
+        # held at rest crosses zero momentum with every noise sample).
+        p_now = _dot3(mom_row, fs, F_X + 3)
+        if ist[I_APEX_ARMED] and not dom[d, D_STANCE] and fs[F_P_PREV] > 0.0 >= p_now:
+            ist[I_EVENTS] |= 1 << E_APEX
+            ist[I_APEX_ARMED] = 0
+        fs[F_P_PREV] = p_now
+    else:
+        u = 0.0
+    _outputs(t, u, Lpad, gap_ahead, foot_row, energy_Q, energy_g, dom, c, work, fs, ist, out)
+
+
+def _dot3(row, a, at):
+    return row[0] * a[at] + row[1] * a[at + 1] + row[2] * a[at + 2]
+
+
+def _winner(res, rows, nz, consts, pen_mask, c, work, fs, ist):
+    """The domain of the highest posterior (innovation likelihood, the physical-consistency
+    penalties, the sticky prior); the domains' weights into ``fs``."""
+    nd = consts.shape[0]
+    cur = ist[I_DOMAIN]
+    best = 0
+    for d in range(nd):
+        base = d * rows
+        s = 0.0
+        for j in range(nz):
+            s += res[base + 6 + j] * res[base + 6 + j]
+        ll = consts[d] - 0.5 * s
+        pen = 0.0
+        for j in range(pen_mask.shape[1]):
+            pen += min(max(res[base + 6 + nz + j], 0.0), 50.0) * pen_mask[d, j]
+        ll -= pen
+        ll += c[C_LOG_MOVE]
+        if d == cur:
+            ll += c[C_LOG_STAY] - c[C_LOG_MOVE]
+        work[d] = ll
+        if ll > work[best]:
+            best = d
+    total = 0.0
+    for d in range(nd):
+        w = math.exp(work[d] - work[best])
+        fs[F_WEIGHTS + d] = w
+        total += w
+    for d in range(nd):
+        fs[F_WEIGHTS + d] /= total
+    return best
+
+
+def _hysteresis(best, t, dom, c, fs, ist):
+    """A new domain must win ``min_dwell`` periods in a row before it is the domain."""
+    if best == ist[I_DOMAIN]:
+        ist[I_CANDIDATE], ist[I_CANDIDATE_COUNT] = best, 0
+        return
+    if best == ist[I_CANDIDATE]:
+        ist[I_CANDIDATE_COUNT] += 1
+    else:
+        ist[I_CANDIDATE], ist[I_CANDIDATE_COUNT] = best, 1
+        fs[F_CANDIDATE_T] = t
+    if ist[I_CANDIDATE_COUNT] >= c[C_MIN_DWELL]:
+        _transition(ist[I_DOMAIN], best, t, dom, c, fs, ist)
+        ist[I_DOMAIN], ist[I_CANDIDATE_COUNT] = best, 0
+
+
+def _transition(a, b, t, dom, c, fs, ist):
+    """The events of the change from domain ``a`` to ``b`` at ``t`` [s]."""
+    ev = 0
+    if not dom[a, D_STANCE] and dom[b, D_STANCE]:
+        # Back on the ground right after a lift-off (NaN: none yet): the lift-off was the
+        # shock of an internal impact, not a flight. Same hop, no time reset.
+        if not t - fs[F_T_LIFTOFF] < c[C_MIN_FLIGHT]:
+            ist[I_HOP_INDEX] += 1
+            # The touchdown happened before the dwell confirmed it: extrapolate the last
+            # flight estimate of the foot to the ground, within the periods since then.
+            t_td = fs[F_CANDIDATE_T]
+            if not math.isnan(fs[F_FLIGHT_T]):
+                t_td = touchdown_time(fs[F_FLIGHT_T], fs[F_FLIGHT_Z], fs[F_FLIGHT_V], t, t_td)
+            fs[F_T_TOUCHDOWN] = t_td
+            ev |= 1 << E_TOUCHDOWN
+    if dom[a, D_STANCE] and not dom[b, D_STANCE]:
+        fs[F_T_LIFTOFF] = t
+        ist[I_APEX_ARMED] = 1
+        ev |= 1 << E_LIFTOFF
+    if dom[a, D_LOCKED] and not dom[b, D_LOCKED]:
+        ev |= 1 << E_UNLOCK
+    if not dom[a, D_LOCKED] and dom[b, D_LOCKED]:
+        ev |= 1 << E_LOCK
+    if not dom[a, D_BOTTOM] and dom[b, D_BOTTOM]:
+        ev |= 1 << E_BOTTOM_STRIKE
+    if dom[a, D_BOTTOM] and not dom[b, D_BOTTOM]:
+        ev |= 1 << E_BOTTOM_RELEASE
+    ist[I_EVENTS] |= ev
+
+
+def _outputs(t, u, Lpad, gap_ahead, foot_row, energy_Q, energy_g, dom, c, work, fs, ist, out):
+    """The contact forces, foot height, energy and predicted touchdown of the estimate."""
+    d = ist[I_DOMAIN]
+    ground, hardstop = 0.0, 0.0
+    for r in range(dom[d, D_CONTACTS]):
+        lam = Lpad[d, r, 6] * u + Lpad[d, r, 8]
+        for i in range(6):
+            lam += Lpad[d, r, i] * fs[F_X + i]
+        if r == dom[d, D_GROUND_AT]:
+            ground = lam
+        if r == dom[d, D_STOP_AT]:  # HopState.hardstop_force: < 0 at the lower end
+            hardstop = -lam if dom[d, D_BOTTOM] else lam
+    out[O_GROUND_FORCE], out[O_HARDSTOP_FORCE] = max(0.0, ground), hardstop
+    gap_now = _dot3(foot_row, fs, F_X) + c[C_FOOT_OFFSET]
+    out[O_FOOT_HEIGHT] = 0.0 if dom[d, D_STANCE] else max(0.0, gap_now)
+    e = c[C_ENERGY_0]
+    for i in range(6):
+        xi = fs[F_X + i]
+        q = 0.0
+        for j in range(6):
+            q += energy_Q[i, j] * fs[F_X + j]
+        e += (0.5 * q + energy_g[i]) * xi
+    out[O_ENERGY] = e
+    # The touchdown predicted in flight: NaN in stance, and within min_flight of a lift-off
+    # (a stance that soon is the same hop: the lift-off was an internal impact's shock, and a
+    # touchdown predicted then would restart the profile in the middle of the stance).
+    ttd = math.nan
+    if not dom[d, D_STANCE] and not t - fs[F_T_LIFTOFF] < c[C_MIN_FLIGHT]:
+        nd, J = dom.shape[0], gap_ahead.shape[1]
+        for j in range(J):
+            g = gap_ahead[d, j, 6] * u + gap_ahead[d, j, 8]
+            for i in range(6):
+                g += gap_ahead[d, j, i] * fs[F_X + i]
+            work[nd + j] = g
+        ttd = predicted_touchdown(work[nd : nd + J], gap_now, c[C_PERIOD])
+    out[O_TIME_TO_TOUCHDOWN] = ttd
+
+
+_COMPILED = None
+
+
+def compiled_period():
+    """:func:`estimator_period` compiled (numba, cached beside this file): the same source,
+    its helpers compiled with it."""
+    global _COMPILED
+    if _COMPILED is None:
+        from .compiled import compiled
+
+        subs = {f.__name__: compiled(f) for f in (touchdown_time, predicted_touchdown, _dot3)}
+        subs["_transition"] = compiled(_transition, **subs)
+        subs["_hysteresis"] = compiled(_hysteresis, **subs)
+        subs["_winner"] = compiled(_winner, **subs)
+        subs["_outputs"] = compiled(_outputs, **subs)
+        _COMPILED = compiled(estimator_period, cache=True, **subs)
+    return _COMPILED
 
 
 # The two touchdown rules as plain functions of numbers and arrays (a study compiles the same

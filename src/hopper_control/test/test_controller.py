@@ -272,3 +272,27 @@ def test_a_switch_lifts_the_first_stance_toward_the_new_height_without_winding_u
     assert c._integral == 0.0
     c.on_apex(0.39)  # then the integral learns again
     assert c._integral > 0.0
+
+
+def test_the_compiled_law_agrees_with_its_python_source():
+    cfg = dict(kp=1000.0, kd=60.0, period=1e-3, actuation_delay=1e-3, lock_pulse_force=20.0,
+               lock_pulse_duration=0.004, standing_restart=0.02)  # fmt: skip
+    limits = ActuatorLimits(P, thermal=False)
+    fast = PlaybackController(trajectory(), limits, ControllerConfig(**cfg))
+    slow = PlaybackController(trajectory(), limits, ControllerConfig(**cfg), compiled=False)
+    rng = np.random.default_rng(4)
+    sources = set()
+    for k in range(3000):
+        tau = math.nan if k < 5 else (k % 400) * 1e-3 - 0.01  # before, in and past the profile
+        ttd = rng.uniform(-1e-3, 4e-3) if k % 7 == 0 else math.nan
+        y, yd = rng.normal(0.01, 0.01), rng.normal(0.0, 0.3)
+        stance = bool(k % 400 < 300)
+        fast.scale = slow.scale = 1.0 + 0.1 * math.sin(k)
+        a = fast.command(tau, y, yd, None, ttd, stance)
+        b = slow.command(tau, y, yd, None, ttd, stance)
+        assert a.source == b.source and fast._restart == slow._restart
+        assert (a.force, a.feedforward, a.feedback) == pytest.approx(
+            (b.force, b.feedforward, b.feedback), abs=1e-9
+        )
+        sources.add(a.source)
+    assert {Source.FEEDBACK, Source.LOCK_PULSE, Source.HOLD} <= sources

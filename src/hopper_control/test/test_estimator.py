@@ -104,11 +104,35 @@ def test_no_touchdown_is_predicted_within_min_flight_of_a_lift_off():
     rows = run("full", seconds=1.2)
     i_td = next(i for i in range(1, len(rows)) if rows[i][2] > rows[i - 1][2])
     _d, x, _h, out = rows[i_td - 3]  # a flight three periods before a touchdown
-    assert np.isfinite(out.time_to_touchdown)
-    est = PhaseEstimator(MODEL, EstimatorConfig(period=PERIOD))
-    est.reset(x, out.domain)
-    t = out.t
-    est._t_liftoff = t - 0.5 * est.cfg.min_flight  # the same state, right after a lift-off
-    assert np.isnan(est._time_to_touchdown(t, HOLD))
-    est._t_liftoff = t - 1.5 * est.cfg.min_flight  # ... and after a real flight
-    assert est._time_to_touchdown(t, HOLD) == pytest.approx(out.time_to_touchdown, abs=PERIOD)
+    _d, x_next, _h, out_next = rows[i_td - 2]
+    assert np.isfinite(out_next.time_to_touchdown)
+    for since_liftoff, predicted in ((0.5, False), (1.5, True)):  # [min_flight]
+        est = PhaseEstimator(MODEL, EstimatorConfig(period=PERIOD))
+        est.reset(x, out.domain)
+        est._t_liftoff = out.t - since_liftoff * est.cfg.min_flight
+        o = est.update(out_next.t, x_next[:3], x_next[3:], HOLD)
+        assert np.isfinite(o.time_to_touchdown) == predicted
+        if predicted:
+            assert o.time_to_touchdown == pytest.approx(out_next.time_to_touchdown, abs=PERIOD)
+
+
+def test_the_compiled_period_agrees_with_its_python_source():
+    sim = HybridSimulator(MODEL, apex_state(MODEL, 0.3))
+    sensors = SensorModel(MODEL.params, SensorConfig(seed=3))
+    fast = PhaseEstimator(MODEL, EstimatorConfig(period=PERIOD))
+    slow = PhaseEstimator(MODEL, EstimatorConfig(period=PERIOD), compiled=False)
+    for est in (fast, slow):
+        est.reset(sim.x)
+    kinds = set()
+    for k in range(700):  # a touchdown, its stance and the lift-off
+        sim.advance(HOLD, PERIOD, record=False)
+        pos, vel = sensors.measure(sim.x)
+        a = fast.update((k + 1) * PERIOD, pos, vel, HOLD)
+        b = slow.update((k + 1) * PERIOD, pos, vel, HOLD)
+        assert a.domain == b.domain and a.events == b.events and a.hop_index == b.hop_index
+        kinds.update(e[0] for e in a.events)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9)
+        for f in ("confidence", "time_since_touchdown", "time_to_touchdown", "foot_height",
+                  "ground_force", "hardstop_force", "energy"):  # fmt: skip
+            assert getattr(a, f) == pytest.approx(getattr(b, f), abs=1e-9, nan_ok=True), f
+    assert {"touchdown", "liftoff"} <= kinds

@@ -229,6 +229,13 @@ class HopperModel:
         self._grav_row = p.g * masses @ T
         self._grav_0 = float(p.g * masses @ self._height_offsets)
         self._k_diag = np.diag(self.K).copy()
+        # The total energy as one quadratic form on x = (q, q'): 1/2 x^T Q x + g . x + e_0
+        # (springs and kinetic in Q, gravity in g, e_0): what a compiled loop evaluates.
+        Q = np.zeros((6, 6))
+        Q[:3, :3], Q[3:, 3:] = np.diag(self._k_diag), self.M
+        g_row = np.zeros(6)
+        g_row[:3] = self._grav_row
+        self.energy_form = (Q, g_row, self._grav_0)
 
     # ----------------------------------------------------------------------------------------
     # continuous dynamics
@@ -404,10 +411,9 @@ class HopperModel:
     def total_energy(self, x) -> float:
         """Kinetic + gravity + spring energy [J] of a state x = (q, q'): :meth:`energy` in one
         expression, for a control period."""
-        q, qd = x[:3], x[3:6]
-        return float(
-            0.5 * (qd @ self.M @ qd + self._k_diag @ (q * q)) + self._grav_row @ q + self._grav_0
-        )
+        Q, g_row, e_0 = self.energy_form
+        x = x[:6]
+        return float(0.5 * (x @ Q @ x) + g_row @ x + e_0)
 
     def power_balance(self, q, qd, u: float) -> tuple[float, float]:
         """(actuator power u*y', damping dissipation q'^T C q') [W]."""

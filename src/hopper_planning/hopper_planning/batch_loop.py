@@ -19,35 +19,26 @@ the trajectory's apex with the last touchdown ``tau_apex`` ago, as the periodic 
 from __future__ import annotations
 
 import math
-import types
 
 import numpy as np
 from numba import njit, prange
 
 from hopper_control import controller as _law
 from hopper_control import estimator as _est
+from hopper_control.compiled import compiled
 from hopper_control.trajectory_file import TrajectoryFile
 from hopper_description.actuator import ActuatorLimits
 from hopper_description.model import HopperModel
 from hopper_sim import kernel
 from hopper_sim.fast import stacked_tables
 
-
-def _compiled(fn, **subs):
-    """``fn`` compiled with numba, its globals' named functions replaced by compiled ones (the
-    same source; the law's module stays free of numba)."""
-    g = dict(fn.__globals__)
-    g.update(subs)
-    return njit(types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__))
-
-
-_interp = _compiled(_law._interp)
-_profile_command = _compiled(_law.profile_command, _interp=_interp)
-_playback_command = _compiled(_law.playback_command, profile_command=_profile_command)
-_since_restart = _compiled(_law.since_restart)
-_regulate_apex = _compiled(_law.regulate_apex)
-_predicted_touchdown = _compiled(_est.predicted_touchdown)
-_touchdown_time = _compiled(_est.touchdown_time)
+_interp = compiled(_law._interp)
+_profile_command = compiled(_law.profile_command, _interp=_interp)
+_playback_command = compiled(_law.playback_command, profile_command=_profile_command)
+_since_restart = compiled(_law.since_restart)
+_regulate_apex = compiled(_law.regulate_apex)
+_predicted_touchdown = compiled(_est.predicted_touchdown)
+_touchdown_time = compiled(_est.touchdown_time)
 
 # failure codes of a run
 HOPPING, NO_APEX, STALLED = 0, 1, 2
@@ -223,9 +214,7 @@ def run_loops(
     # The estimator's touchdown prediction, of the nominal model (the one the trajectory is
     # for): the foot's gap 1..J periods ahead in each flight domain, rows on the sample.
     pe = _est.PhaseEstimator(HopperModel(nominal), ecfg)
-    rows = np.zeros((6, ecfg.predict_periods, kernel.NX))
-    for dom, r in pe._gap_ahead.items():
-        rows[int(dom) - 1] = r
+    rows = np.ascontiguousarray(pe._gap_ahead)  # by Domain value - 1 (zero in stance)
     apex = np.full((N, hops), np.nan)
     status = np.zeros(N, np.int64)
     reg = (bool(regulated and ctrl.regulable), float(traj.clearance), float(cc.apex_gain),
