@@ -9,6 +9,7 @@ find_package(builtin_interfaces REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ActuatorCommand.msg"
   "msg/ApexRegulation.msg"
+  "msg/Hop.msg"
   "msg/HopEvent.msg"
   "msg/HopState.msg"
   "msg/HopperParameters.msg"

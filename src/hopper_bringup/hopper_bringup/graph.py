@@ -196,7 +196,7 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
         ctl.update(kp=o.kp, kd=o.kd)
     specs.append(NodeSpec("controller", "hopper_control", "controller_node", ctl))
     if o.monitor:
-        mon = {"target_clearance": o.clearance, **common}
+        mon = {"target_clearance": o.clearance, "use_sim_time": common["use_sim_time"]}
         specs.append(NodeSpec("monitor", "hopper_control", "monitor_node", mon))
     if o.replan:
         rp = {"clearance": o.clearance, "trajectory_dir": str(o.trajectory_dir)}

@@ -41,6 +41,7 @@ SUITE_TOPICS = {
     "actuator/command": ("hopper_msgs/msg/ActuatorCommand", "stream"),
     "hop_state": ("hopper_msgs/msg/HopState", "stream"),
     "hop_events": ("hopper_msgs/msg/HopEvent", "events"),
+    "hops": ("hopper_msgs/msg/Hop", "events"),
     "robot_parameters": ("hopper_msgs/msg/HopperParameters", "latched"),
     "robot_description": ("std_msgs/msg/String", "latched"),
     "poincare": ("hopper_msgs/msg/PoincareReport", "latched"),

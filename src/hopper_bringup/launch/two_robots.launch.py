@@ -67,13 +67,7 @@ def graph(namespace):
             package="hopper_control",
             executable="monitor_node",
             namespace=namespace,
-            parameters=[
-                {
-                    "target_clearance": Var("clearance"),
-                    "use_sim_time": True,
-                    "control_period": 0.001,
-                }
-            ],
+            parameters=[{"target_clearance": Var("clearance"), "use_sim_time": True}],
             remappings=[("/clock", "clock")],
             output="screen",
         ),

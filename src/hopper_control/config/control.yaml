@@ -21,7 +21,6 @@ hopper_controller:
 hopper_monitor:
   ros__parameters:
     target_clearance: 0.3     # m
-    control_period: 0.001     # s
     section: z_b
     window: 12                # apexes in the fit
     min_spread: 0.0002        # m, excitation needed for a valid estimate

@@ -3,7 +3,8 @@
 Subscribes: joint_states (sensor_msgs/JointState, best effort), robot_parameters
   (hopper_msgs/HopperParameters, transient local: the model is built from it).
 Publishes:  hop_state (hopper_msgs/HopState, qos_stream), hop_events (hopper_msgs/HopEvent,
-  qos_events: reliable, transient local, last 200), /diagnostics.
+  qos_events: reliable, transient local, last 200), hops (hopper_msgs/Hop, qos_events: at each
+  apex the hop since the previous one, its peak force and motor work), /diagnostics.
 Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std_scale,
   vel_std_scale (multipliers of the default measurement noise). The measured subset is taken
   from the first joint_states message (NaN = not measured); resends, lost samples and resets
@@ -18,8 +19,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from hopper_description.metrics import HopWork
 from hopper_description.model import HopperModel
-from hopper_msgs.msg import HopEvent, HopperParameters, HopState
+from hopper_msgs.msg import Hop, HopEvent, HopperParameters, HopState
 from hopper_ros.node_util import (
     declare,
     publish_status,
@@ -33,7 +35,7 @@ from hopper_ros.node_util import (
 from hopper_ros.ros_conversions import joint_state_sample, params_from_msg
 
 from .estimator import EstimatorConfig, SampleEstimator
-from .ros_conversions import hop_event_msg, hop_state_msg
+from .ros_conversions import hop_event_msg, hop_msg, hop_state_msg
 
 
 class EstimatorNode(Node):
@@ -63,6 +65,8 @@ class EstimatorNode(Node):
             self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
         self.pub_state = self.create_publisher(HopState, "hop_state", qos_stream())
         self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_events())
+        self.pub_hops = self.create_publisher(Hop, "hops", qos_events())
+        self.work = HopWork()  # the hop's peak force and work since the last apex
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self.publish_diagnostics)
 
@@ -85,8 +89,11 @@ class EstimatorNode(Node):
             self.pub_state.publish(self._last_state)
             return
         state = hop_state_msg(out, stamp, u)
+        self.work.add(state.actuator_force, float(out.x[4]), self.cfg.period)
         for kind, a, b in out.events:
             self.pub_events.publish(hop_event_msg(kind, a, b, state))
+            if kind == "apex":
+                self.pub_hops.publish(hop_msg(state, *self.work.close()))
         self.pub_state.publish(state)
         self._last_state = state
 

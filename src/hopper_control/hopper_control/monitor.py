@@ -113,10 +113,13 @@ class PoincareMonitor:
         energy: float,
         t: float = float("nan"),
         extra: dict | None = None,
+        work: tuple[float, float] | None = None,
     ) -> MonitorReport:
         """At an apex: ``x`` the (6,) state, ``clearance`` the foot clearance [m], ``energy``
         the mechanical energy [J], ``t`` its time [s] (to match perturbations), ``extra`` the
-        section's coordinates that are not the robot's state (the regulator's integral)."""
+        section's coordinates that are not the robot's state (the regulator's integral),
+        ``work`` the hop's (peak force [N], mechanical work [J]) when closed elsewhere (the
+        estimator's hop message; else what :meth:`on_sample` accumulated)."""
         x = np.asarray(x, float)
         s = np.array(
             [x[STATE_NAMES.index(n)] if n in STATE_COORDINATES else float(extra[n])
@@ -170,7 +173,7 @@ class PoincareMonitor:
                 and se < self.max_standard_error
             )
         de = 0.0 if self._last_energy is None else energy - self._last_energy
-        peak, work = self.work.close()
+        peak, work = self.work.close() if work is None else work
         self._last_energy = energy
         rep = MonitorReport(
             hop_index=hop_index,

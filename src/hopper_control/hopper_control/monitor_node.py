@@ -1,7 +1,7 @@
 """Poincare monitor node: the apex return map estimated from the measured hops.
 
-Subscribes: hop_events (hopper_msgs/HopEvent, reliable; apexes), hop_state (best effort; peak
-  force and mechanical work per hop), ground_truth/events (the simulator's; only its
+Subscribes: hops (hopper_msgs/Hop, reliable: once per hop, its apex, peak force and
+  mechanical work, closed by the estimator), ground_truth/events (the simulator's; only its
   PERTURBATION events: a deliberate kick is a known input, the apex pair it starts is left out
   of the fit), regulator (hopper_msgs/ApexRegulation, reliable: while the apex regulator acts,
   its integral is a coordinate of the loop's state, and the section gets it as
@@ -10,8 +10,7 @@ Publishes:  poincare (hopper_msgs/PoincareReport, reliable + transient local), /
   (WARN when max |lambda| exceeds warn_modulus, ERROR at 1 or above).
 Parameters: target_clearance [m] (settable), section (comma-separated of z_b, y, delta, yd,
   deltad), window (apex pairs), min_spread [m], max_standard_error (of the fit's Jacobian in
-  spread-scaled coordinates: a fit of sensor noise alone is not an estimate), warn_modulus,
-  control_period [s].
+  spread-scaled coordinates: a fit of sensor noise alone is not an estimate), warn_modulus.
 """
 
 from __future__ import annotations
@@ -24,11 +23,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from hopper_msgs.msg import ApexRegulation, HopEvent, HopState, PoincareReport
+from hopper_msgs.msg import ApexRegulation, Hop, HopEvent, PoincareReport
 from hopper_ros.node_util import (
     declare,
     publish_status,
-    qos_best_effort,
     qos_events,
     qos_latched,
     qos_reliable,
@@ -59,7 +57,6 @@ class MonitorNode(Node):
             (0.0, 10.0),
         )
         self.warn = declare(self, "warn_modulus", 0.9, "warn above this max |lambda|", (0.0, 2.0))
-        self.period = declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02))
         self.names = tuple(s.strip() for s in section.split(",") if s.strip())
         self._monitor_args = dict(window=window, min_spread=spread, max_standard_error=se)
         self.mon = PoincareMonitor(target, section=self.names, **self._monitor_args)
@@ -67,11 +64,9 @@ class MonitorNode(Node):
         latched = qos_latched()
         self.pub = self.create_publisher(PoincareReport, "poincare", latched)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
+        self.create_subscription(Hop, "hops", self.on_hop, qos_reliable())
         self.create_subscription(HopEvent, "ground_truth/events", self.on_kick, qos_events())
         self.create_subscription(ApexRegulation, "regulator", self.on_regulation, qos_reliable())
-        # Deep queue: the per-hop peak force and work need every sample, not the newest only.
-        self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort(500))
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics)
 
@@ -80,9 +75,6 @@ class MonitorNode(Node):
             if p.name == "target_clearance":
                 self.mon.target = float(p.value)
         return SetParametersResult(successful=True)
-
-    def on_state(self, msg: HopState):
-        self.mon.on_sample(msg.actuator_force, msg.qd[1], self.period)
 
     def on_kick(self, msg: HopEvent):
         if msg.event == HopEvent.PERTURBATION:
@@ -105,15 +97,14 @@ class MonitorNode(Node):
             return math.nan
         return r.integral_before if r.hop_index >= hop_index else r.integral
 
-    def on_event(self, msg: HopEvent):
-        if msg.event != HopEvent.APEX:
-            return
+    def on_hop(self, msg: Hop):
         st = msg.state
         t = stamp_to_float(msg.header.stamp)
         extra = {REGULATOR: self._integral_before(st.hop_index)}
         r = self.mon.on_apex(
-            st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy, t, extra=extra
-        )
+            st.hop_index, [*st.q, *st.qd], st.foot_height, st.energy, t, extra=extra,
+            work=(msg.peak_force, msg.mechanical_work),
+        )  # fmt: skip
         rep = PoincareReport()
         rep.header = msg.header
         rep.hop_index = r.hop_index

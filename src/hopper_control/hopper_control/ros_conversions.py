@@ -1,11 +1,12 @@
 """Message conversions of hopper_control (needs ROS): estimator output -> HopState/HopEvent,
-controller command -> ActuatorCommand, the apex regulator's action -> ApexRegulation."""
+a hop closed at its apex -> Hop, controller command -> ActuatorCommand, the apex regulator's
+action -> ApexRegulation."""
 
 from __future__ import annotations
 
 import math
 
-from hopper_msgs.msg import ActuatorCommand, ApexRegulation, HopEvent, HopState
+from hopper_msgs.msg import ActuatorCommand, ApexRegulation, Hop, HopEvent, HopState
 from hopper_ros.ros_conversions import EVENT_CODES
 
 from .controller import Command, Regulation
@@ -39,6 +40,16 @@ def hop_event_msg(kind: str, before, after, state: HopState) -> HopEvent:
     e.domain_after = int(after)
     e.state = state
     return e
+
+
+def hop_msg(state: HopState, peak_force: float, mechanical_work: float) -> Hop:
+    """The hop that ended at the apex of ``state``: its peak force [N] and work [J]."""
+    m = Hop()
+    m.header = state.header
+    m.state = state
+    m.peak_force = float(peak_force)
+    m.mechanical_work = float(mechanical_work)
+    return m
 
 
 def command_msg(c: Command, stamp, seq: int) -> ActuatorCommand:
