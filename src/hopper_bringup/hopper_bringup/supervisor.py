@@ -32,6 +32,18 @@ class StartError(RuntimeError):
     pass
 
 
+def spawn(command: list[str], **kw) -> subprocess.Popen:
+    """A child started with SIGINT blocked (inherited through exec): a stop that comes while
+    its interpreter starts stays pending until the child's Ctrl-C guard
+    (:func:`hopper_description.console.run_main`) takes it, instead of a KeyboardInterrupt
+    traceback from the middle of Python's own start-up."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        return subprocess.Popen(command, **kw)
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 class Supervisor:
     def __init__(self, specs: list[NodeSpec], env: dict, node=None, log=print):
         self.specs = specs
@@ -48,7 +60,7 @@ class Supervisor:
         for s in self.specs:
             recorder = s.role == "recorder"
             out = subprocess.PIPE if recorder else None
-            p = subprocess.Popen(s.command(), env=self.env, stdout=out, text=recorder)
+            p = spawn(s.command(), env=self.env, stdout=out, text=recorder)
             self.procs[s.role] = p
             self.started_at[s.role] = time.monotonic()
             if recorder:  # wait for its subscriptions: the first messages are then kept

@@ -43,6 +43,9 @@ def run_main(target: str, prog: str) -> int:
     signal.signal(signal.SIGINT, on_sigint)
     module, _, func = target.partition(":")
     try:
+        # A supervisor starts its children with SIGINT blocked (the interpreter's own start-up
+        # cannot take one cleanly): a SIGINT that came meanwhile is delivered here.
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         code = getattr(importlib.import_module(module), func)()
     except KeyboardInterrupt:
         code = INTERRUPTED
