@@ -29,6 +29,7 @@ CORE = [
     "hopper_hardware.hardware_emulator",
     "hopper_control.estimator",
     "hopper_control.controller",
+    "hopper_control.compiled",
     "hopper_control.monitor",
     "hopper_control.optimal_hop",
     "hopper_control.trajectory_file",
