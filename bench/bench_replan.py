@@ -14,10 +14,9 @@ import time
 
 from hopper_control.controller import ControllerConfig
 from hopper_control.trajectory_file import load_trajectory
-from hopper_description import metrics
 from hopper_description.model import HopperModel
 from hopper_description.parameters import config_dir, default_params, load_params
-from hopper_planning.closed_loop import NodeLoop, trajectory_of
+from hopper_planning.closed_loop import NodeLoop, settled_hop_energy, trajectory_of
 from hopper_planning.optimizer import solve_best
 from hopper_planning.replan import HopCollector, replan
 from hopper_sim.sensors import SensorConfig
@@ -25,16 +24,9 @@ from hopper_sim.sensors import SensorConfig
 REGULATED = ControllerConfig(apex_regulation=True)
 
 
-def energy_per_hop(robot, traj, believed, hops=15):
-    """Electrical energy [J] of one hop once the loop has settled, and that hop's apex [m]."""
-    nl = NodeLoop(robot, traj, believed=believed, controller=REGULATED)
-    for _ in range(hops):
-        nl.next_apex()
-    a = nl.next_apex(log=True)
-    log = a.force_log
-    p = robot.params
-    e = float((metrics.electrical_power(p, log[:, 1], log[:, 2]) * nl.sim.cfg.period).sum())
-    return e, robot.foot_height(a.x[:3])
+def energy_per_hop(robot, traj, believed):
+    """Electrical energy [J] of one settled hop of the regulated loop, and its apex [m]."""
+    return settled_hop_energy(robot, traj, believed=believed, controller=REGULATED)
 
 
 def main():
@@ -52,10 +44,7 @@ def main():
     while not col.done:
         samples = []
         nl.next_apex(samples=samples)
-        for t, pos, vel, u, kinds in samples:
-            col.on_sample(t, pos, vel, u)
-            for k in kinds:
-                col.on_event(k, t)
+        col.take(samples)
     t0 = time.perf_counter()
     fit, path = replan(model.params, col.windows, a.clearance, a.out)
     wall = time.perf_counter() - t0

@@ -12,6 +12,7 @@ stop); ``zero_current`` holds zero force throughout (drop tests).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from enum import IntEnum
@@ -229,12 +230,10 @@ class PlaybackController:
             self._last_state, self.stopped = now, False
         if self.cfg.zero_current:
             return Command(0.0, 0.0, 0.0, Source.MANUAL)
-        c, tr = self.cfg, self.traj
+        c = self.cfg
         ff, fb, source, self._restart = self._law(
             tau, stance, self._restart, c.standing_restart, y, yd, time_to_touchdown,
-            c.actuation_delay, c.period, self.locked_before_touchdown, tr.step, tr.u, tr.y_ref,
-            tr.yd_ref, tr.duration, tr.hold_force, self.actuated_end, c.kp, c.kd,
-            c.lock_pulse_force, c.lock_pulse_duration, self.stance_end, self.scale,
+            c.actuation_delay, c.period, self.locked_before_touchdown, *self._profile,
         )  # fmt: skip
         return Command(self._sat(ff + fb), ff, fb, SOURCES[source])
 
@@ -342,22 +341,16 @@ def period_command(
     return ff, fb, source, restart
 
 
-_COMPILED = None
-
-
+@functools.cache
 def compiled_law():
     """:func:`period_command` compiled (numba, cached beside this file), from its source."""
-    global _COMPILED
-    if _COMPILED is None:
-        from .compiled import compiled
+    from .compiled import compiled
 
-        interp = compiled(_interp)
-        profile = compiled(profile_command, _interp=interp)
-        _COMPILED = compiled(
-            period_command, cache=True, since_restart=compiled(since_restart),
-            playback_command=compiled(playback_command, profile_command=profile),
-        )  # fmt: skip
-    return _COMPILED
+    profile = compiled(profile_command, _interp=compiled(_interp))
+    return compiled(
+        period_command, cache=True, since_restart=compiled(since_restart),
+        playback_command=compiled(playback_command, profile_command=profile),
+    )  # fmt: skip
 
 
 def playback_command(

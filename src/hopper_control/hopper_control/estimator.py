@@ -17,6 +17,7 @@ hysteresis), apex where the estimated total momentum crosses zero going down in 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -83,6 +84,22 @@ class EstimatorOutput:
     hardstop_force: float
     energy: float
     events: list[tuple[str, Domain, Domain]] = field(default_factory=list)
+
+
+class _TimeSlot:
+    """A time [s] of the filter's float state as an attribute: NaN there reads as None."""
+
+    def __init__(self, slot: int):
+        self.slot = slot
+
+    def __get__(self, est, owner=None):
+        if est is None:
+            return self
+        t = est._fs[self.slot]
+        return None if math.isnan(t) else float(t)
+
+    def __set__(self, est, t: float | None):
+        est._fs[self.slot] = math.nan if t is None else t
 
 
 class PhaseEstimator:
@@ -255,24 +272,9 @@ class PhaseEstimator:
     def hop_index(self) -> int:
         return int(self._ist[I_HOP_INDEX])
 
-    @property
-    def t_touchdown(self) -> float | None:
-        """[s] of the last detected touchdown, None before the first."""
-        t = self._fs[F_T_TOUCHDOWN]
-        return None if math.isnan(t) else float(t)
-
-    @t_touchdown.setter
-    def t_touchdown(self, t: float | None):
-        self._fs[F_T_TOUCHDOWN] = math.nan if t is None else t
-
-    @property
-    def _t_liftoff(self) -> float | None:
-        t = self._fs[F_T_LIFTOFF]
-        return None if math.isnan(t) else float(t)
-
-    @_t_liftoff.setter
-    def _t_liftoff(self, t: float | None):
-        self._fs[F_T_LIFTOFF] = math.nan if t is None else t
+    # [s] of the last detected touchdown and lift-off, None before the first
+    t_touchdown = _TimeSlot(F_T_TOUCHDOWN)
+    _t_liftoff = _TimeSlot(F_T_LIFTOFF)
 
     @property
     def _apex_armed(self) -> bool:
@@ -601,23 +603,16 @@ def _outputs(t, u, Lpad, gap_ahead, foot_row, energy_Q, energy_g, dom, c, work, 
     out[O_TIME_TO_TOUCHDOWN] = ttd
 
 
-_COMPILED = None
-
-
+@functools.cache
 def compiled_period():
     """:func:`estimator_period` compiled (numba, cached beside this file): the same source,
     its helpers compiled with it."""
-    global _COMPILED
-    if _COMPILED is None:
-        from .compiled import compiled
+    from .compiled import compiled
 
-        subs = {f.__name__: compiled(f) for f in (touchdown_time, predicted_touchdown, _dot3)}
-        subs["_transition"] = compiled(_transition, **subs)
-        subs["_hysteresis"] = compiled(_hysteresis, **subs)
-        subs["_winner"] = compiled(_winner, **subs)
-        subs["_outputs"] = compiled(_outputs, **subs)
-        _COMPILED = compiled(estimator_period, cache=True, **subs)
-    return _COMPILED
+    subs = {f.__name__: compiled(f) for f in (touchdown_time, predicted_touchdown, _dot3)}
+    for f in (_transition, _hysteresis, _winner, _outputs):  # each after what it calls
+        subs[f.__name__] = compiled(f, **subs)
+    return compiled(estimator_period, cache=True, **subs)
 
 
 # The two touchdown rules as plain functions of numbers and arrays (a study compiles the same

@@ -403,6 +403,19 @@ def robot_efficiency(model: HopperModel, traj: TrajectoryFile, passive_loss: flo
     }
 
 
+def settled_hop_energy(model: HopperModel, traj: TrajectoryFile, hops: int = 15, **loop):
+    """``(energy [J], apex clearance [m])``: the electrical energy, sum |I V| dt per period, of
+    the hop after ``hops`` hops of the loop (settled), and the apex it ends at. ``loop``:
+    :class:`NodeLoop` arguments."""
+    nl = NodeLoop(model, traj, **loop)
+    for _ in range(hops):
+        nl.next_apex()
+    a = nl.next_apex(log=True)
+    u, yd = a.force_log[:, 1], a.force_log[:, 2]
+    e = float((metrics.electrical_power(model.params, u, yd) * nl.sim.cfg.period).sum())
+    return e, float(model.foot_height(a.x[:3]))
+
+
 def steady_apex(model: HopperModel, traj: TrajectoryFile, hops: int = 20, **loop) -> dict:
     """The loop's apex clearances [m] over ``hops`` hops from the optimal apex and the steady
     value (mean of hops 10-20, or of the second half when fewer)."""

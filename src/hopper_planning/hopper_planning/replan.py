@@ -57,6 +57,15 @@ class HopCollector:
             return  # a resend (lockstep) or time going back
         self._samples.append((float(t), np.asarray(pos, float), np.asarray(vel, float), u))
 
+    def take(self, samples):
+        """The samples of a stretch of the offline loop, as
+        :meth:`hopper_planning.closed_loop.NodeLoop.next_apex` lists them
+        (``t, pos, vel, u, event kinds``)."""
+        for t, pos, vel, u, kinds in samples:
+            self.on_sample(t, pos, vel, u)
+            for k in kinds:
+                self.on_event(k, t)
+
     def on_event(self, kind: str, t: float):
         start, self._last_event = self._last_event, float(t)
         if kind == "apex":

@@ -95,26 +95,20 @@ def run_point(task: dict) -> dict:
     noise = (max(sc.pos_noise), max(sc.vel_noise))
     loop = DEFAULT_LOOP[robot] if control == "regulated" else control
     gains = PD if loop == "pd" else {"kp": 0.0, "kd": 0.0}
+    robots = [HopperModel(p) for p in params]
+    loop_args = dict(delays=delays, noise=noise, traj_params=model.params, **gains)
     apex, status = run_loops(
-        [HopperModel(p) for p in params],
-        traj,
-        delays=delays,
-        noise=noise,
-        seeds=rng.integers(0, 2**31, n),
-        hops=HOPS,
-        traj_params=model.params,
-        regulated=control == "regulated",
-        **gains,
-    )
+        robots, traj, seeds=rng.integers(0, 2**31, n), hops=HOPS,
+        regulated=control == "regulated", **loop_args,
+    )  # fmt: skip
     per = summarize(apex, status)
     settle = np.full(n, np.nan)
     if control == "regulated" and regulates(model, traj):
         x0 = np.array(traj.apex_state, float)
         x0[0] += WRONG_START  # the whole robot lower at the apex: a lower apex, same motion
         low, low_status = run_loops(
-            [HopperModel(p) for p in params], traj, delays=delays, noise=noise,
-            seeds=rng.integers(0, 2**31, n), hops=WRONG_START_HOPS, x0=x0,
-            traj_params=model.params, regulated=True, **gains,
+            robots, traj, seeds=rng.integers(0, 2**31, n), hops=WRONG_START_HOPS, x0=x0,
+            regulated=True, **loop_args,
         )  # fmt: skip
         settle = settle_hops(low, low_status)
     return {

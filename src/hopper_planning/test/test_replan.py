@@ -6,10 +6,9 @@ pin down is refused with the reason."""
 import pytest
 
 from hopper_control.controller import ControllerConfig
-from hopper_description import metrics
 from hopper_description.model import HopperModel
 from hopper_description.parameters import config_dir, default_params, load_params
-from hopper_planning.closed_loop import NodeLoop, trajectory_of
+from hopper_planning.closed_loop import NodeLoop, settled_hop_energy, trajectory_of
 from hopper_planning.identification import fit_hops
 from hopper_planning.optimizer import solve_best
 from hopper_planning.replan import HopCollector, replan
@@ -31,21 +30,13 @@ def robot():
     while not col.done:
         samples = []
         nl.next_apex(samples=samples)
-        for t, pos, vel, u, kinds in samples:
-            col.on_sample(t, pos, vel, u)
-            for k in kinds:
-                col.on_event(k, t)
+        col.take(samples)
     return model, built, tf, col
 
 
-def energy_per_hop(robot: HopperModel, traj, believed, hops: int = 15) -> float:
+def energy_per_hop(robot: HopperModel, traj, believed) -> float:
     """Electrical energy [J] of one hop of the loop once it has settled."""
-    nl = NodeLoop(robot, traj, believed=believed, controller=REGULATED)
-    for _ in range(hops):
-        nl.next_apex()
-    log = nl.next_apex(log=True).force_log
-    p = robot.params
-    return float((metrics.electrical_power(p, log[:, 1], log[:, 2]) * nl.sim.cfg.period).sum())
+    return settled_hop_energy(robot, traj, believed=believed, controller=REGULATED)[0]
 
 
 def test_the_robot_is_identified_and_its_replanned_hop_costs_its_optimum(robot, tmp_path):
