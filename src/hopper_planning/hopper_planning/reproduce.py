@@ -13,6 +13,7 @@ that loop (single open loop, single with PD on y, double open loop), and writes 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
@@ -20,11 +21,18 @@ from pathlib import Path
 
 from hopper_control.controller import ControllerConfig
 from hopper_control.trajectory_file import load_trajectory, save_trajectory
+from hopper_description.bounded_io import MAX_SIDE_FILE, read_text_bounded
 from hopper_description.model import HopperModel
-from hopper_description.parameters import ParameterError, default_params, load_params
+from hopper_description.parameters import (
+    ParameterError,
+    default_params,
+    load_params,
+    params_from_dict,
+)
 
 from . import analysis, closed_loop
 from .optimizer import CYCLES, PAPER_CYCLE, OptimizationError, guess_from, solve_best, solve_hop
+from .study_runner import run_tasks, source_digest
 
 CLEARANCES = (0.1, 0.2, 0.3, 0.4, 0.5)
 PAPER_TABLE = {  # H_f: (F_max, eta_mech, eta_elec) single, then double (paper Table I)
@@ -49,6 +57,33 @@ REGULATED = ControllerConfig(apex_regulation=True)  # the apex regulator, its de
 EXTRA_CASES = ("double_regulated",)  # loops beyond the paper's, at 0.3 m only
 
 
+CASES = {  # return map case -> (model, the closed loop's options)
+    "single_open": ("single", {}),
+    "single_pd": ("single", PD_GAINS),
+    "double_open": ("double", {}),
+    "double_regulated": ("double", {"controller": REGULATED}),
+}
+FIGURES = (
+    "fig4a_body_height.png",
+    "fig4b_forces_all_clearances.png",
+    "fig4c_deflections.png",
+    "fig4d_force_comparison.png",
+)
+RETURN_MAP_FIELDS = (
+    "fixed_point",
+    "section",
+    "eigenvalues_real",
+    "eigenvalues_imag",
+    "max_modulus",
+    "fit_size",
+    "fit_misfit",
+    "multi_hop",
+    "paper_max_modulus",
+    "gains",
+    "apex_regulation",
+)
+
+
 def log(msg: str) -> None:
     print(msg, flush=True)
 
@@ -71,8 +106,20 @@ def run(
     clearances=CLEARANCES,
     cycles=True,
     eigen_clearances=CLEARANCES,
+    workers: int = 2,
 ):
+    """The reproduction into ``out``. Its content key (the code's source digest and every
+    input) is kept in results.json: a run with the same key finds it and reuses the whole
+    result; otherwise each return map is a task on a local Dask cluster of ``workers``
+    processes, cached by content in ``out/tasks`` (a changed input reruns only what it
+    touches)."""
     t_all = time.perf_counter()
+    version = source_digest()
+    key = content_key(version, models, clearances, cycles, eigen_clearances)
+    reused = reusable(out, key, models, clearances)
+    if reused is not None:
+        log(f"reproduce: code and inputs unchanged since {out / 'results.json'}: reused")
+        return reused
     out.mkdir(parents=True, exist_ok=True)
     (out / "trajectories").mkdir(exist_ok=True)
     results: dict = {"clearances": list(clearances), "models": {}, "paper": {}}
@@ -155,52 +202,46 @@ def run(
                 ok, key=lambda c: ok[c]["cost_N2s"]
             )
     log("[4/4] apex return maps of the 1 kHz loop the nodes run")
+    tasks = [
+        {
+            "case": case,
+            "model": mname,
+            "clearance": h,
+            "params": models[mname].params.as_dict(),
+            "trajectory": str(out / "trajectories" / f"{mname}_{h:.2f}.npz"),
+        }
+        for case, (mname, _loop) in CASES.items()
+        if mname in models
+        for h in eigen_clearances
+        if h in trajectories.get(mname, {}) and (case not in EXTRA_CASES or h == 0.3)
+    ]
+    rows = run_tasks(
+        "reproduce",
+        version,
+        tasks,
+        return_map,
+        out,
+        workers=workers,
+        log=log,
+        label=lambda t: f"{t['case']} {t['clearance']:.1f} m",
+    )
     eig: dict = {}
-    cases = []
-    if "single" in models:
-        cases += [("single_open", "single", {}), ("single_pd", "single", PD_GAINS)]
-    if "double" in models:
-        cases += [("double_open", "double", {})]
-        # the apex regulator on the paper's open loop (not the paper's: at 0.3 m only)
-        cases += [("double_regulated", "double", {"controller": REGULATED})]
-    for case, mname, gains in cases:
-        for h in eigen_clearances:
-            if h not in trajectories.get(mname, {}) or (case in EXTRA_CASES and h != 0.3):
-                continue
-            model, tf = models[mname], trajectories[mname][h]
-            # Linearized at the sampled loop's own fixed point, found by shooting from the
-            # optimal apex with the map there (the loop leaves that apex by a fraction of a mm).
-            at_optimum = closed_loop.loop_return_map(model, tf, **gains)
-            start, residual = closed_loop.loop_fixed_point(model, tf, at_optimum, **gains)
-            rm = closed_loop.loop_return_map(model, tf, **gains, start=start)
-            check = closed_loop.error_ratios(model, tf, rm, **gains)
-            eig.setdefault(case, {})[f"{h:.1f}"] = {
-                "fixed_point": {
-                    "offset": dict(zip(rm.names, start.tolist(), strict=True)),
-                    "residual_steps": residual,
-                    "optimum_residual_steps": at_optimum.start_residual,
-                    "max_modulus_at_optimum": at_optimum.max_modulus,
-                },
-                "section": list(rm.names),
-                "eigenvalues_real": rm.eigenvalues.real.tolist(),
-                "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
-                "max_modulus": rm.max_modulus,
-                "fit_size": rm.size,
-                "fit_misfit": rm.misfit,
-                "multi_hop": check,
-                "paper_max_modulus": PAPER_EIG.get(case) if h == 0.3 else None,
-                "gains": {k: v for k, v in gains.items() if k != "controller"},
-                "apex_regulation": "controller" in gains,
-            }
-            log(
-                f"  {case} {h:.1f} m: max |lambda| = {rm.max_modulus:.3f} at the loop's fixed "
-                f"point ({at_optimum.max_modulus:.3f} at the optimum), multi-hop "
-                f"{check['first_hop_ratio']:.3f} (first hop), {check['growth']:.3f} (growth "
-                f"over {check['hops_used']}: {verdict(check)})"
-                + (f" (paper {PAPER_EIG[case]})" if h == 0.3 and case in PAPER_EIG else "")
-            )
+    for row in rows:
+        if not row["ok"]:
+            raise RuntimeError(f"return map {row['case']} {row['clearance']} m: {row['error']}")
+        case, h = row["case"], row["clearance"]
+        entry = eig.setdefault(case, {})[f"{h:.1f}"] = {k: row[k] for k in RETURN_MAP_FIELDS}
+        check = entry["multi_hop"]
+        log(
+            f"  {case} {h:.1f} m: max |lambda| = {entry['max_modulus']:.3f} at the loop's fixed "
+            f"point ({entry['fixed_point']['max_modulus_at_optimum']:.3f} at the optimum), "
+            f"multi-hop {check['first_hop_ratio']:.3f} (first hop), {check['growth']:.3f} "
+            f"(growth over {check['hops_used']}: {verdict(check)})"
+            + (f" (paper {PAPER_EIG[case]})" if h == 0.3 and case in PAPER_EIG else "")
+        )
     results["eigenvalues"] = eig
     results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
+    results["content_key"] = key
     figures(out, models, hops)
     (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
     (out / "report.md").write_text(report_md(results))
@@ -208,6 +249,70 @@ def run(
         f"wrote {out}/report.md, results.json, fig4a-d PNGs, trajectories/ "
         f"({results['timing']['total_s']:.1f} s)"
     )
+    return results
+
+
+def return_map(task: dict) -> dict:
+    """One apex return map of the 1 kHz loop (a task: plain values in and out), linearized at
+    the sampled loop's own fixed point, found by shooting from the optimal apex with the map
+    there (the loop leaves that apex by a fraction of a mm); checked over several hops."""
+    params = params_from_dict(task["params"], "reproduce task")
+    model, h = HopperModel(params), task["clearance"]
+    tf = load_trajectory(task["trajectory"], params)
+    loop = CASES[task["case"]][1]
+    at_optimum = closed_loop.loop_return_map(model, tf, **loop)
+    start, residual = closed_loop.loop_fixed_point(model, tf, at_optimum, **loop)
+    rm = closed_loop.loop_return_map(model, tf, **loop, start=start)
+    check = closed_loop.error_ratios(model, tf, rm, **loop)
+    entry = {
+        "fixed_point": {
+            "offset": dict(zip(rm.names, start.tolist(), strict=True)),
+            "residual_steps": residual,
+            "optimum_residual_steps": at_optimum.start_residual,
+            "max_modulus_at_optimum": at_optimum.max_modulus,
+        },
+        "section": list(rm.names),
+        "eigenvalues_real": rm.eigenvalues.real.tolist(),
+        "eigenvalues_imag": rm.eigenvalues.imag.tolist(),
+        "max_modulus": rm.max_modulus,
+        "fit_size": rm.size,
+        "fit_misfit": rm.misfit,
+        "multi_hop": check,
+        "paper_max_modulus": PAPER_EIG.get(task["case"]) if h == 0.3 else None,
+        "gains": {k: v for k, v in loop.items() if k != "controller"},
+        "apex_regulation": "controller" in loop,
+    }
+    return json.loads(json.dumps(entry, default=_plain))  # numpy scalars to plain numbers
+
+
+def _plain(v):
+    return v.tolist() if hasattr(v, "tolist") else float(v)
+
+
+def content_key(version: str, models, clearances, cycles, eigen_clearances) -> str:
+    """The run's content key: the code's source digest and every input."""
+    blob = {
+        "version": version,
+        "params": {name: m.params.as_dict() for name, m in models.items()},
+        "clearances": list(clearances),
+        "cycles": cycles,
+        "eigen_clearances": list(eigen_clearances),
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()[:20]
+
+
+def reusable(out: Path, key: str, models, clearances) -> dict | None:
+    """The results in ``out`` if they were made with this content key and nothing of the
+    run's output is missing (report, figures, every trajectory)."""
+    path = out / "results.json"
+    try:
+        results = json.loads(read_text_bounded(path, MAX_SIDE_FILE, "results"))
+    except (OSError, ValueError):
+        return None
+    files = [out / "report.md", *(out / f for f in FIGURES)]
+    files += [out / "trajectories" / f"{m}_{h:.2f}.npz" for m in models for h in clearances]
+    if results.get("content_key") != key or not all(f.exists() for f in files):
+        return None
     return results
 
 
@@ -233,7 +338,7 @@ def figures(out: Path, models, hops):
         _finish(
             fig,
             ax,
-            out / "fig4a_body_height.png",
+            out / FIGURES[0],
             xlabel="time from apex [s]",
             ylabel="body height [m]",
             title="Fig. 4a: optimal body height, double spring, 0.3 m",
@@ -244,7 +349,7 @@ def figures(out: Path, models, hops):
         _finish(
             fig,
             ax,
-            out / "fig4c_deflections.png",
+            out / FIGURES[2],
             xlabel="time from apex [s]",
             ylabel="deflection [mm]",
             title="Fig. 4c: spring deflections, double spring, 0.3 m",
@@ -259,7 +364,7 @@ def figures(out: Path, models, hops):
         _finish(
             fig,
             ax,
-            out / "fig4b_forces_all_clearances.png",
+            out / FIGURES[1],
             xlabel="time in D3 [ms]",
             ylabel="force [N]",
             title="Fig. 4b: optimal force in D3 for five clearances (double)",
@@ -273,7 +378,7 @@ def figures(out: Path, models, hops):
         _finish(
             fig,
             ax,
-            out / "fig4d_force_comparison.png",
+            out / FIGURES[3],
             xlabel="time since touchdown [ms]",
             ylabel="force [N]",
             title="Fig. 4d: optimal force, single vs double, 0.3 m",
@@ -450,7 +555,12 @@ def main(argv=None) -> int:
         default=list(CLEARANCES),
         help="foot clearances [m] of the return maps (default: all five)",
     )
+    ap.add_argument(
+        "--workers", type=int, default=2, help="worker processes of the return maps (default 2)"
+    )
     a = ap.parse_args(argv)
+    if a.workers < 1:
+        ap.error(f"--workers {a.workers}: expected at least 1")
     try:
         models = {
             "single": HopperModel(
@@ -464,7 +574,7 @@ def main(argv=None) -> int:
         print(f"reproduce: {e}", file=sys.stderr)
         return 2
     try:
-        run(a.out, models, eigen_clearances=tuple(a.eigen_clearances))
+        run(a.out, models, eigen_clearances=tuple(a.eigen_clearances), workers=a.workers)
     except OptimizationError as e:
         print(f"reproduce: {e}\n{json.dumps(e.report, indent=1)}", file=sys.stderr)
         return 1

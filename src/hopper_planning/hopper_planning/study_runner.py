@@ -51,6 +51,23 @@ def expand_grid(grid: dict[str, list]) -> list[dict]:
     return [dict(zip(names, vals, strict=True)) for vals in itertools.product(*grid.values())]
 
 
+SOURCE_PACKAGES = ("hopper_description", "hopper_sim", "hopper_control", "hopper_planning")
+
+
+def source_digest(packages=SOURCE_PACKAGES) -> str:
+    """SHA-256 (20 hex digits) over the Python source of the packages a result is computed
+    by: a task key with it is a content key, stale as soon as any of that code changes."""
+    import importlib
+
+    h = hashlib.sha256()
+    for name in packages:
+        root = Path(importlib.import_module(name).__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:20]
+
+
 def task_key(study: str, version: str, task: dict) -> str:
     blob = json.dumps({"study": study, "version": version, "task": task}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
@@ -100,9 +117,11 @@ def run_tasks(
     address: str | None = None,
     workers: int = 2,
     log=print,
+    label: Callable[[dict], str] = json.dumps,
 ) -> list[dict]:
     """Every task's result (cached ones read back), in the order of ``tasks``; each row is the
-    task's fields, then ``ok``, the result's fields or ``error``, ``wall_s`` and ``key``."""
+    task's fields, then ``ok``, the result's fields or ``error``, ``wall_s`` and ``key``;
+    ``label``: a task's name in the progress lines."""
     cache = Path(out) / "tasks"
     cache.mkdir(parents=True, exist_ok=True)
     keys = [task_key(study, version, t) for t in tasks]
@@ -122,7 +141,9 @@ def run_tasks(
     todo = [(k, t) for k, t in zip(keys, tasks, strict=True) if k not in results]
     log(f"study {study}: {len(tasks)} tasks, {len(tasks) - len(todo)} cached, {len(todo)} to run")
     if todo:
-        lost = _run_on_dask(study, todo, fn, cache, results, address, workers, len(tasks), log)
+        lost = _run_on_dask(
+            study, todo, fn, cache, results, address, workers, len(tasks), log, label
+        )
         if lost:
             raise StudyIncomplete(study, lost, len(tasks))
     rows = []
@@ -131,7 +152,7 @@ def run_tasks(
     return rows
 
 
-def _run_on_dask(study, todo, fn, cache, results, address, workers, total, log):
+def _run_on_dask(study, todo, fn, cache, results, address, workers, total, log, label):
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
@@ -159,11 +180,11 @@ def _run_on_dask(study, todo, fn, cache, results, address, workers, total, log):
                 res = fut.result()  # guarded: a task's own exception is in its result
             except Exception as e:  # its worker died (killed, out of memory), or the scheduler
                 lost[k] = f"{type(e).__name__}: {e}"
-                log(f"study: {json.dumps(t)} has no result: {LOST} {lost[k]}")
+                log(f"study: {label(t)} has no result: {LOST} {lost[k]}")
                 continue
             results[k] = res
             _write_atomic(cache / f"{k}.json", {"task": t, "result": res})
-            progress.step(json.dumps(t), res["ok"])
+            progress.step(label(t), res["ok"])
     finally:
         for closing in (client, cluster):
             try:

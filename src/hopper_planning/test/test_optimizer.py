@@ -172,6 +172,18 @@ def test_reproduce_writes_report_and_results(tmp_path, capsys):
         assert (tmp_path / f"{f}.png").stat().st_size > 5000
     assert len(list((tmp_path / "trajectories").glob("*.npz"))) == 10
     assert "[4/4]" in capsys.readouterr().out
+    # The same code and inputs again: the whole result is found by its content key.
+    assert main(["--out", str(tmp_path), "--eigen-clearances", "0.3"]) == 0
+    assert "reused" in capsys.readouterr().out
+    assert json.loads((tmp_path / "results.json").read_text()) == r
+    # A changed input runs again; the return maps it does not touch come from their cache.
+    (tmp_path / "report.md").unlink()
+    assert main(["--out", str(tmp_path), "--eigen-clearances", "0.3", "0.1"]) == 0
+    log = capsys.readouterr().out
+    assert "[1/4]" in log and "4 cached, 3 to run" in log, log[-2000:]
+    again = json.loads((tmp_path / "results.json").read_text())["eigenvalues"]
+    assert again["double_open"]["0.3"] == ev["double_open"]["0.3"]
+    assert set(again["double_open"]) == {"0.1", "0.3"}
 
 
 def test_a_standing_double_spring_robot_climbs_back_to_its_cycle(files, models):
