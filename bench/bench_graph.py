@@ -6,8 +6,10 @@
    the joint_states sample it answers, both seen by this process (two DDS hops and two nodes,
    like the round trip); missed periods = samples without an answer before the next sample,
    overall and in stance.
-3. Lockstep speed: simulated seconds per wall second of the bringup, separate processes and
-   composed (one process, one executor).
+3. Lockstep speed: simulated seconds per wall second of the bringup, separate processes,
+   composed (one process, one executor) and the chained control-loop host; separate and
+   composed also pipelined (``--actuation-periods 2``: three samples in flight), with the
+   difference of their mean apex (hops 5..) to the unpipelined run's.
 
 Prints a table, then one JSON line.
 
@@ -147,7 +149,9 @@ def closed_loop(env, seconds, traj_dir):
     return np.array(lat), len(keys), len(missed), len(st), len(missed_st)
 
 
-def lockstep_speed(env, traj_dir, composed, hops=10):
+def lockstep_speed(env, traj_dir, shape: str, pipeline: int = 0, hops=10):
+    """(simulated s, wall s, mean true apex of hops 5.. [m]) of a lockstep bringup; ``shape``:
+    separate | composed | chained."""
     out = Path(tempfile.mkdtemp()) / "s.json"
     cmd = [
         str(LIB / "hopper_bringup/lib/hopper_bringup/bringup"),
@@ -158,15 +162,18 @@ def lockstep_speed(env, traj_dir, composed, hops=10):
         str(traj_dir),
         "--json",
         str(out),
+        "--actuation-periods",
+        str(pipeline),
     ]
-    if composed:
-        cmd.append("--composed")
-    t0 = time.perf_counter()
+    cmd += {"separate": [], "composed": ["--composed"], "chained": ["--loop", "chained"]}[shape]
     subprocess.run(cmd, env=env, capture_output=True, timeout=600)
-    wall = time.perf_counter() - t0
     s = json.loads(out.read_text())
     sim_t = max(h["t_s"] for h in s["hops"])
-    return sim_t, s["wall_s"], wall
+    apex = [h["apex_clearance_true_m"] for h in s["hops"] if h["hop"] >= 5]
+    return sim_t, s["wall_s"], statistics.fmean(apex)
+
+
+LOCKSTEP = (("separate", 0), ("separate", 2), ("composed", 0), ("composed", 2), ("chained", 0))
 
 
 def main():
@@ -186,8 +193,7 @@ def main():
     rtt, n_sent = raw_round_trip(env, a.seconds)
     lat, n, missed, n_st, missed_st = closed_loop(env, a.seconds, traj_dir)
     rclpy.shutdown()
-    sep = lockstep_speed(env, traj_dir, composed=False)
-    comp = lockstep_speed(env, traj_dir, composed=True)
+    speed = {(shape, n): lockstep_speed(env, traj_dir, shape, n) for shape, n in LOCKSTEP}
     fig = {
         "raw_rtt_ms_median": 1e3 * statistics.median(rtt),
         "raw_rtt_ms_p99": 1e3 * pct(rtt, 99),
@@ -197,9 +203,12 @@ def main():
         "loop_over_raw_median": statistics.median(lat) / statistics.median(rtt),
         "missed_periods_fraction": missed / max(n - 1, 1),
         "missed_periods_stance_fraction": missed_st / max(n_st, 1),
-        "lockstep_separate_x_realtime": sep[0] / sep[1],
-        "lockstep_composed_x_realtime": comp[0] / comp[1],
     }
+    for (shape, n), (sim_t, wall, apex) in speed.items():
+        name = f"lockstep_{shape}" + (f"_pipelined_{n}" if n else "")
+        fig[f"{name}_x_realtime"] = sim_t / wall
+        if n:
+            fig[f"{name}_apex_minus_unpipelined_mm"] = 1e3 * (apex - speed[(shape, 0)][2])
     print(f"{'measure':<44}{'value':>10}")
     print(
         f"{'raw rclpy round trip, median / p99 [ms]':<44}"
@@ -214,11 +223,12 @@ def main():
         f"{'missed periods, all / stance':<44}{fig['missed_periods_fraction']:>8.2%} / "
         f"{fig['missed_periods_stance_fraction']:.2%}"
     )
-    print(
-        f"{'lockstep, separate processes [x real time]':<44}"
-        f"{fig['lockstep_separate_x_realtime']:>10.2f}"
-    )
-    print(f"{'lockstep, composed [x real time]':<44}{fig['lockstep_composed_x_realtime']:>10.2f}")
+    for (shape, n), (sim_t, wall, apex) in speed.items():
+        label = f"lockstep, {shape}" + (f", pipelined {n}" if n else "") + " [x real time]"
+        extra = ""
+        if n:
+            extra = f"  (apex {1e3 * (apex - speed[(shape, 0)][2]):+.3f} mm)"
+        print(f"{label:<44}{sim_t / wall:>10.2f}{extra}")
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in fig.items()}))
 
 

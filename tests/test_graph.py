@@ -77,6 +77,22 @@ def test_double_spring_holds_0_3_m_and_is_stable(ros_env, traj_dir, tmp_path):
     assert set(s["exit_codes"].values()) <= {0, -2}
 
 
+def test_pipelined_lockstep_plays_the_same_hop(ros_env, traj_dir, tmp_path):
+    """Lockstep with an actuation delay of two periods: the simulator steps while the answers
+    to its last two samples are on their way (three samples in flight over the topics), each
+    answer acting two periods after its sample as the controller leads by; no answer is lost
+    or late and the hop is the unpipelined one (its apexes within 0.1 mm of the target)."""
+    s = bringup(ros_env, traj_dir, tmp_path, "--hops", "12", "--actuation-periods", "2")
+    assert_ok(s)
+    apexes = true_apexes(s, after=4)
+    assert len(apexes) >= 7
+    for hop, h in apexes:
+        assert abs(h - 0.3) <= 1e-4, (hop, h)
+    sim = s["diagnostics"]["hopper_sim: simulator"]["values"]
+    assert int(sim["cmd_missing"]) == 0 and int(sim["cmd_late"]) == 0, sim
+    assert s["estimator"]["domain_agreement"] >= 0.99, s["estimator"]
+
+
 def test_single_spring_needs_pd_on_y(ros_env, traj_dir, tmp_path):
     open_loop = bringup(ros_env, traj_dir, tmp_path, "--model", "single", "--hops", "14")
     # A hop without a true apex (the robot never left the ground) counts as a failed hop.

@@ -134,7 +134,8 @@ def parse_args(argv=None):
         type=int,
         help="the answer to sample k acts from period k + N, a constant the controller leads "
         "by (default: 0 in lockstep and for the chained simulator, 3 for a board with the "
-        "chain, 4 over topics)",
+        "chain, 4 over topics); in lockstep N >= 1 pipelines the loop: the simulator steps "
+        "while the answers to its last N samples are on their way",
     )
     ap.add_argument("--perturb-every", type=int, default=0, help="kick the apex every n hops")
     ap.add_argument(

@@ -44,8 +44,8 @@ from hopper_msgs.srv import LoadTrajectory
 from hopper_ros.node_util import (
     declare,
     publish_status,
-    qos_best_effort,
     qos_latched,
+    qos_loop,
     qos_reliable,
     qos_stream,
     refuse,
@@ -159,7 +159,12 @@ class ControllerNode(Node):
             HopperParameters, "identified_parameters", self.on_identified, latched
         )
         if not chained:  # chained: the robot interface's loop calls the core directly
-            self.create_subscription(HopState, "hop_state", self.on_state, qos_best_effort())
+            self.create_subscription(
+                HopState,
+                "hop_state",
+                self.on_state,
+                qos_loop(self.get_parameter("use_sim_time").value),
+            )
             self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
         self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
         self.pub_reg = self.create_publisher(ApexRegulation, "regulator", qos_reliable())

@@ -25,9 +25,9 @@ from hopper_msgs.msg import Hop, HopEvent, HopperParameters, HopState
 from hopper_ros.node_util import (
     declare,
     publish_status,
-    qos_best_effort,
     qos_events,
     qos_latched,
+    qos_loop,
     qos_stream,
     run_node,
     stamp_to_float,
@@ -62,7 +62,12 @@ class EstimatorNode(Node):
         latched = qos_latched()
         self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
         if not chained:  # chained: the robot interface's loop calls the core directly
-            self.create_subscription(JointState, "joint_states", self.on_joints, qos_best_effort())
+            self.create_subscription(
+                JointState,
+                "joint_states",
+                self.on_joints,
+                qos_loop(self.get_parameter("use_sim_time").value),
+            )
         self.pub_state = self.create_publisher(HopState, "hop_state", qos_stream())
         self.pub_events = self.create_publisher(HopEvent, "hop_events", qos_events())
         self.pub_hops = self.create_publisher(Hop, "hops", qos_events())

@@ -147,6 +147,14 @@ def qos_best_effort(depth: int = 1) -> QoSProfile:
     )
 
 
+def qos_loop(simulated_time: bool) -> QoSProfile:
+    """Subscriber profile of the control loop's own inputs (samples, states, commands): best
+    effort; against the clock keep-last 1 (only the newest sample is worth an answer), in
+    simulated time keep-last 50 (a pipelined lockstep simulator has several samples in flight,
+    each of which must be answered in order)."""
+    return qos_best_effort(50 if simulated_time else 1)
+
+
 def qos_stream() -> QoSProfile:
     """Publisher profile of the 1 kHz streams: offered reliable, keep-last 1000.
 

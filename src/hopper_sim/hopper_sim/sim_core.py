@@ -5,7 +5,11 @@ stepping, perturbations, sensing and the true state (the simulator node only con
   derating); a disabled motor applies zero force.
 * Lockstep: a command advances the simulation one control period only if it answers the
   current sample (its stamp equals the sample's time); a controller's own safe stop holds zero
-  force without stepping.
+  force without stepping. With ``actuation_delay_periods`` d >= 1 the lockstep is pipelined:
+  the answer to sample k acts over period k + d, so period k steps as soon as the answer to
+  sample k - d is in (:meth:`SimulatorCore.may_step`) and d samples are in flight. The run is
+  the one a simulator waiting for every answer would make with that delay; an answer that never
+  came (a later one did) leaves the previous command holding, counted ``cmd_missing``.
 * Real time: a command names the sample it answers and acts over the period that starts
   ``actuation_delay_periods`` after that sample (0: at once), as the robot's board does; one
   that arrives after its period began is late (counted, the previous command holds). A
@@ -79,6 +83,7 @@ class SimulatorCore:
         self._pending_kick: tuple[np.ndarray, np.ndarray] | None = None
         self._scheduled: dict[int, tuple[float, bool]] = {}  # period -> (force, enabled)
         self._delayed = False
+        self._free_until = 0  # pipelined lockstep: periods before this step with no answer
         self.load(params, self.cfg.clearance)
         self.sensors = SensorModel(params, self.cfg.sensors)
 
@@ -144,6 +149,27 @@ class SimulatorCore:
             self.counters["cmd_late"] += 1
             return
         self._scheduled[target] = (force, enabled)
+
+    def start_pipeline(self):
+        """Pipelined lockstep (d >= 1) from the current sample: the next d periods step with
+        no answer (none can act on them), and the loop fills its pipeline."""
+        self._free_until = self.k + self.cfg.actuation_delay_periods
+
+    def pipelined_answer(self, force: float, enabled: bool, sample: int):
+        """Pipelined lockstep: the answer to ``sample``. One whose period has already been
+        stepped is stale (the second answer to a sample sent again, a resend), not late."""
+        if sample + self.cfg.actuation_delay_periods < self.k:
+            self.counters["stale"] += 1
+            return
+        self.command_for(force, enabled, sample)
+
+    def may_step(self) -> bool:
+        """Pipelined lockstep: whether the current period can be stepped now, i.e. what acts
+        over it is known: the answer to sample k - d, none (the first d periods after
+        :meth:`start_pipeline`), or the previous command because that answer was lost (a later
+        one is in; answers come in order)."""
+        k, sched = self.k, self._scheduled
+        return k < self._free_until or k in sched or (bool(sched) and max(sched) > k)
 
     def answers_current_sample(self, stamp: float) -> bool:
         """Lockstep: does a command stamped ``stamp`` [s] answer the current sample?"""

@@ -60,9 +60,9 @@ from hopper_ros.node_util import (
     declare_robot_parameters,
     loop_died,
     publish_status,
-    qos_best_effort,
     qos_events,
     qos_latched,
+    qos_loop,
     qos_stream,
     refuse_sim_time_in_real_time,
     robot_parameters,
@@ -113,7 +113,11 @@ class SimulatorNode(Node):
             perturb_every=declare(self, "perturb_every", 0, "perturb every n apexes", (0, 1000)),
             perturb_size=declare(self, "perturb_size", 0.005, "apex height kick [m]", (0.0, 0.1)),
             actuation_delay_periods=declare(
-                self, "actuation_delay_periods", 0, "real time: sample to applied", (0, 20)
+                self,
+                "actuation_delay_periods",
+                0,
+                "the answer to sample k acts from period k + this (lockstep: pipelined)",
+                (0, 20),
             ),
             sensors=sensors,
         )
@@ -154,7 +158,7 @@ class SimulatorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         if chain is None:
             self.create_subscription(
-                ActuatorCommand, "actuator/command", self.on_command, qos_best_effort()
+                ActuatorCommand, "actuator/command", self.on_command, qos_loop(lockstep)
             )
         self.create_service(ResetSimulation, "~/reset", self.on_reset)
         self.create_service(Perturb, "~/perturb", self.on_perturb)
@@ -194,8 +198,19 @@ class SimulatorNode(Node):
             self._last_cmd_wall = time.monotonic()
         elif msg.source == ActuatorCommand.SOURCE_SAFE:
             core.safe_stop()  # the controller's own timeout: hold zero, step on a real answer
+        elif core.cfg.actuation_delay_periods:  # pipelined: every answer in flight counts
+            enabled = msg.mode == ActuatorCommand.MODE_FORCE
+            core.pipelined_answer(msg.force, enabled, core.sample_index(stamp(msg)))
+            self.advance_pipeline()
         elif core.answers_current_sample(stamp(msg)):
             core.command(msg.force, msg.mode == ActuatorCommand.MODE_FORCE)
+            self.publish_events(core.step())
+            self.publish_state()
+
+    def advance_pipeline(self):
+        """Pipelined lockstep: step and publish every period whose command is known."""
+        core = self.core
+        while core.may_step():
             self.publish_events(core.step())
             self.publish_state()
 
@@ -212,6 +227,8 @@ class SimulatorNode(Node):
                     self._started = True
                     if self.loop is None:  # a loop thread publishes its own first sample
                         self.publish_state()
+                        self.core.start_pipeline()
+                        self.advance_pipeline()
             return
         if (
             self.loop is None
@@ -322,6 +339,8 @@ class SimulatorNode(Node):
             resp.success, resp.message = True, f"reset to a {h:.3f} m apex"
             if self._started and self.loop is None:
                 self.publish_state()
+                self.core.start_pipeline()
+                self.advance_pipeline()
         except ParameterError as e:
             resp.success, resp.message = False, str(e)
         except Exception as e:  # a request never ends the node: refused, nothing changed

@@ -27,6 +27,50 @@ def test_lockstep_steps_only_on_an_answer_to_the_current_sample():
     assert c.answers_current_sample(1e-3 + 1e-5)
 
 
+def test_pipelined_lockstep_steps_when_the_command_of_the_period_is_known():
+    c = core(actuation_delay_periods=2)
+    c.start_pipeline()
+    for _ in range(2):  # nothing can act on the first two periods: they step at once
+        assert c.may_step()
+        c.step()
+    assert c.k == 2 and not c.may_step()  # period 2 waits for the answer to sample 0
+    c.command_for(-5.0, True, 0)
+    assert c.may_step()
+    c.step()
+    assert c.force == -5.0 and c.k == 3 and not c.may_step()
+    # The answer to sample 1 never came; the one to sample 2 did: period 3 steps with the
+    # previous command holding (counted), period 4 with the answer to sample 2.
+    c.command_for(-7.0, True, 2)
+    assert c.may_step()
+    c.step()
+    assert c.force == -5.0 and c.counters["cmd_missing"] == 1
+    assert c.may_step()
+    c.step()
+    assert c.force == -7.0 and c.k == 5 and not c.may_step()
+    c.pipelined_answer(-9.0, True, 2)  # the second answer to sample 2 (it was sent again)
+    assert c.counters["stale"] == 1 and c.counters["cmd_late"] == 0 and not c.may_step()
+
+
+def test_pipelined_lockstep_runs_the_hop_of_a_simulator_waiting_for_each_answer():
+    """The order in which answers arrive does not change the run: the same commands acting
+    over the same periods give the same states, bit for bit."""
+    forces = [-3.0 * (k % 7) for k in range(40)]
+    waiting, piped = core(actuation_delay_periods=2), core(actuation_delay_periods=2)
+    piped.start_pipeline()
+    for k in range(40):  # one answer per sample, given before the simulator moves on
+        waiting.command_for(forces[k], True, k)
+        waiting.step()
+    answered = 0
+    while piped.k < 40:
+        while piped.may_step() and piped.k < 40:
+            piped.step()
+        piped.pipelined_answer(forces[answered], True, answered)
+        answered += 1
+    assert piped.k == waiting.k
+    assert np.array_equal(piped.sim.x, waiting.sim.x)
+    assert piped.counters["cmd_missing"] == waiting.counters["cmd_missing"]
+
+
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_nonfinite_commands_become_zero_force(bad):
     c = core()
