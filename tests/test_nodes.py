@@ -117,15 +117,27 @@ def test_clock_convention_of_the_simulator_in_both_modes(ros_env, ros):
     from rosgraph_msgs.msg import Clock
 
     clock, states = [], []
+    answer = ros.create_publisher(ActuatorCommand, "actuator/command", 10)
+
+    def on_sample(m):  # a zero-force answer to each sample: lockstep steps on
+        states.append(m)
+        cmd = ActuatorCommand(mode=ActuatorCommand.MODE_FORCE, force=0.0)
+        cmd.header.stamp = m.header.stamp
+        answer.publish(cmd)
+
     ros.create_subscription(Clock, "/clock", clock.append, 100)
-    ros.create_subscription(JointState, "joint_states", states.append, qos_best_effort(100))
-    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0")
+    ros.create_subscription(JointState, "joint_states", on_sample, qos_best_effort(100))
+    sim = start(SIM, ros_env, "mode:=lockstep", "min_subscribers:=0", "clock_every:=4")
     try:
-        assert spin_until(ros, lambda: len(states) > 3 and clock)
+        assert spin_until(ros, lambda: len({stamp_to_float(c.clock) for c in clock}) > 3)
         last = stamp_to_float(states[-1].header.stamp)
         assert last < 100.0  # simulated time from 0
-        ticks = {stamp_to_float(c.clock) for c in clock}
-        assert {stamp_to_float(m.header.stamp) for m in states} <= ticks
+        ticks = sorted({round(stamp_to_float(c.clock), 6) for c in clock})
+        samples = {round(stamp_to_float(m.header.stamp), 6) for m in states}
+        # /clock carries the samples' time, every fourth (a tick may come before its sample)
+        assert {t for t in ticks if t <= max(samples)} <= samples
+        assert len(ticks) > 3 and np.allclose(np.diff(ticks), 4e-3), ticks
+        assert {t for t in samples if round(t / 1e-3) % 4 == 0 and t <= ticks[-1]} <= set(ticks)
     finally:
         assert stop(sim) in (0, -2)
     clock.clear()

@@ -175,6 +175,8 @@ def build_graph(o: GraphOptions) -> list[NodeSpec]:
             "control_period": o.control_period,
             "actuation_delay_periods": o.actuation_periods,
             "rt_priority": o.rt_priority,
+            # The graph's nodes on simulated time need /clock for their 1 s timers only.
+            "clock_every": 10,
             # Listeners the lockstep start waits for: joint_states the estimator (unless the
             # chain calls it) and the recorder, ground_truth the recorder and the evaluation.
             "min_subscribers": int(o.loop != "chained") + int(bool(o.record)),

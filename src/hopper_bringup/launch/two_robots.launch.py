@@ -32,6 +32,7 @@ def graph(namespace):
                     "control_period": 0.001,
                     "actuation_delay_periods": 0,
                     "rt_priority": 0,
+                    "clock_every": 10,
                     "min_subscribers": 1,
                     "min_truth_subscribers": 0,
                 }

@@ -51,6 +51,7 @@ from hopper_ros.node_util import (
     refuse,
     run_node,
     steady_timer,
+    subscribed,
 )
 from hopper_ros.ros_conversions import params_from_msg
 
@@ -303,8 +304,10 @@ class ControllerNode(Node):
         self.publish_command(c, msg.header.stamp)
 
     def publish_command(self, c, stamp):
-        """actuator/command of a command, stamped with the sample it answers."""
-        self.pub.publish(command_msg(c, stamp, self.seq))
+        """actuator/command of a command, stamped with the sample it answers, when anyone takes
+        it (chained, the robot interface has applied it already)."""
+        if subscribed(self.pub):
+            self.pub.publish(command_msg(c, stamp, self.seq))
         self.seq += 1
         self.counts["commands"] += 1
 

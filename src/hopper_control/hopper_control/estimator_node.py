@@ -14,6 +14,8 @@ Parameters: control_period [s], accel_std [m/s^2], stay_prob, min_dwell, pos_std
 
 from __future__ import annotations
 
+import math
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -31,6 +33,7 @@ from hopper_ros.node_util import (
     qos_stream,
     run_node,
     stamp_to_float,
+    subscribed,
 )
 from hopper_ros.ros_conversions import joint_state_sample, params_from_msg
 
@@ -89,17 +92,20 @@ class EstimatorNode(Node):
         self.publish_estimate(out, repeated, msg.header.stamp, u)
 
     def publish_estimate(self, out, repeated: bool, stamp, u: float):
-        """hop_state (and hop_events) of an estimate."""
+        """hop_state (when anyone takes it), hop_events and hops of an estimate."""
+        wanted = subscribed(self.pub_state)
         if repeated:  # answer a resend with the very same state
-            self.pub_state.publish(self._last_state)
+            if wanted and self._last_state is not None:
+                self.pub_state.publish(self._last_state)
             return
-        state = hop_state_msg(out, stamp, u)
-        self.work.add(state.actuator_force, float(out.x[4]), self.cfg.period)
+        self.work.add(u if math.isfinite(u) else 0.0, float(out.x[4]), self.cfg.period)
+        state = hop_state_msg(out, stamp, u) if wanted or out.events else None
         for kind, a, b in out.events:
             self.pub_events.publish(hop_event_msg(kind, a, b, state))
             if kind == "apex":
                 self.pub_hops.publish(hop_msg(state, *self.work.close()))
-        self.pub_state.publish(state)
+        if wanted:
+            self.pub_state.publish(state)
         self._last_state = state
 
     def publish_diagnostics(self):

@@ -65,6 +65,7 @@ from hopper_ros.node_util import (
     run_node,
     stamp_to_float,
     status_name,
+    subscribed,
     time_msg,
 )
 from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
@@ -381,8 +382,9 @@ class BridgeNode(LifecycleNode):
                 peer = (core.cfg.peer_host, core.cfg.peer_port)
             self._send(frame, peer)
         done = self._now()
-        js = joint_state_msg(stamp, sample.positions, NAN3, sample.force)
-        self.publish_guard.publish(self.pub_js, js)
+        if subscribed(self.pub_js):
+            js = joint_state_msg(stamp, sample.positions, NAN3, sample.force)
+            self.publish_guard.publish(self.pub_js, js)
         self.publish_guard.call(self.chain.publish)
         if cmd is None:
             return

@@ -268,6 +268,14 @@ def loop_died(node, death, safe_stop, pub_diag=None, what: str = "loop") -> None
     _STOP.append(1)
 
 
+def subscribed(pub) -> bool:
+    """Whether anyone takes ``pub``'s messages now (its matched subscriptions, about 1 µs to
+    ask): a 1 kHz introspection message nobody takes is neither built nor published. A bag
+    recorder, a live view or ``ros2 topic echo`` is a subscriber and gets every message from
+    the moment it is matched."""
+    return pub.get_subscription_count() > 0
+
+
 class PublishGuard:
     """Publishing from a loop thread: a sample the middleware refuses (``RCLError``, e.g.
     "cannot publish data" while a reliable subscriber is behind under load) is counted and the

@@ -11,8 +11,9 @@ Publishes (relative names):
   robot_parameters  hopper_msgs/HopperParameters  reliable, transient local.
   robot_description std_msgs/String        the URDF of the parameter set; reliable, transient
                     local (joint names those of joint_states).
-  /clock            rosgraph_msgs/Clock     lockstep mode only (remap it per robot: one clock
-                    per graph, see the bringup's --namespace).
+  /clock            rosgraph_msgs/Clock     lockstep mode only, every clock_every-th sample
+                    (remap it per robot: one clock per graph, see the bringup's --namespace).
+  joint_states and ground_truth are built and published only while anyone subscribes.
   /diagnostics      diagnostic_msgs/DiagnosticArray  command counters, mode, sim time.
 Subscribes:
   actuator/command  hopper_msgs/ActuatorCommand   best effort.
@@ -28,7 +29,9 @@ Parameters (read-only after start unless noted): model, parameter_file, true_par
 robot's parameter table (m_body, k_s, ...: a robot YAML as --params-file), mode (lockstep |
 realtime), control_period [s], initial_clearance [m], sensor_set (full | no_spring |
 positions), noise_scale, quantize, seed, watchdog_timeout [s] (realtime), resend_timeout [s]
-(lockstep: republish the state if no command came), perturb_every (apexes, 0 = never),
+(lockstep: republish the state if no command came), clock_every (lockstep: /clock every
+n-th sample, 1: each), actuation_delay_periods (the answer to sample k acts from period
+k + this; in lockstep >= 1 pipelines the loop), perturb_every (apexes, 0 = never),
 perturb_size [m].
 
 The behaviour (actuator limits, lockstep, watchdog, perturbations) is
@@ -68,6 +71,7 @@ from hopper_ros.node_util import (
     robot_parameters,
     run_node,
     stamp_to_float,
+    subscribed,
     time_msg,
 )
 from hopper_ros.ros_conversions import joint_state_msg, params_to_msg
@@ -124,6 +128,11 @@ class SimulatorNode(Node):
         priority = declare(self, "rt_priority", 0, "SCHED_FIFO priority, 0: none", (0, 99))
         cpu = declare(self, "rt_cpu", -1, "CPU of the loop thread, -1: any", (-1, 1023))
         self.resend = declare(self, "resend_timeout", 0.05, "lockstep resend [s]", (1e-3, 10.0))
+        # Every node on simulated time takes each /clock message (a Python callback each):
+        # its 1 s timers need far fewer than one per sample.
+        self.clock_every = declare(
+            self, "clock_every", 1, "lockstep: /clock every n-th sample", (1, 1000)
+        )
         # Lockstep starts once this many subscribers listen on joint_states and ground_truth
         # (a recorder started first then keeps the very first sample).
         self.min_js = declare(self, "min_subscribers", 1, "joint_states listeners", (0, 100))
@@ -149,6 +158,7 @@ class SimulatorNode(Node):
         self._chain_answered = False  # real time with a chain: held until its first answer
         self._ready_since = None
         self._last_msgs = None  # (clock, joint_states, ground_truth) of the newest sample
+        self._last_sample = None  # its (stamp, positions, velocities)
         self.pub_js = self.create_publisher(JointState, "joint_states", qos_stream())
         self.pub_gt = self.create_publisher(HopState, "ground_truth", qos_stream())
         self.pub_gt_events = self.create_publisher(HopEvent, "ground_truth/events", qos_events())
@@ -235,12 +245,19 @@ class SimulatorNode(Node):
             and time.monotonic() - self._last_pub_wall > self.resend
             and (self._last_msgs)
         ):
-            # The very same messages again: a fresh noise draw would change the run.
+            # The very same messages again: a fresh noise draw would change the run. A stream
+            # nobody took at the sample (its subscriber not yet matched) is built now.
             self.core.counters["resent"] += 1
-            for pub, m in zip(
-                (self.pub_clock, self.pub_js, self.pub_gt), self._last_msgs, strict=True
-            ):
-                pub.publish(m)
+            clock, js, gt = self._last_msgs
+            if js is None or gt is None:
+                _, js_now, gt_now = self.sample_msgs(*self._last_sample)
+                js = js_now if js is None else js
+                gt = gt_now if gt is None else gt
+                self._last_msgs = clock, js, gt
+            pubs = (self.pub_clock, self.pub_js, self.pub_gt)
+            for pub, m in zip(pubs, self._last_msgs, strict=True):
+                if m is not None:
+                    pub.publish(m)
             self._last_pub_wall = time.monotonic()
 
     def on_period(self):
@@ -293,17 +310,25 @@ class SimulatorNode(Node):
         return time_msg(self.epoch + self.core.t), pos, vel
 
     def sample_msgs(self, stamp_msg, pos, vel) -> tuple:
-        """The sample's (/clock, joint_states, ground_truth) messages."""
+        """The sample's (/clock, joint_states, ground_truth) messages; None for a stream
+        nobody takes (the chain's host with no recorder, ground truth nobody compares)."""
         core = self.core
-        clock = Clock(clock=stamp_msg)
-        js = joint_state_msg(stamp_msg, pos, vel, core.force)
-        return clock, js, truth_msg(core.truth(), stamp_msg)
+        self._last_sample = stamp_msg, pos, vel
+        clock = None
+        if self.pub_clock is not None and core.k % self.clock_every == 0:
+            clock = Clock(clock=stamp_msg)
+        js = gt = None
+        if subscribed(self.pub_js):
+            js = joint_state_msg(stamp_msg, pos, vel, core.force)
+        if subscribed(self.pub_gt):
+            gt = truth_msg(core.truth(), stamp_msg)
+        return clock, js, gt
 
     def publish_sample(self, msgs, guard=None):
         """/clock (lockstep), joint_states and ground_truth of one sample; with ``guard`` (the
         loop thread) a refusal is counted, not raised."""
         for pub, m in zip((self.pub_clock, self.pub_js, self.pub_gt), msgs, strict=True):
-            if pub is None:
+            if m is None:
                 continue
             if guard is None:
                 pub.publish(m)
