@@ -50,13 +50,14 @@ def bringup(
     stalls: bool = False,
     root: Path = ROOT,
     seed: int | None = None,
+    mean_gap: float = 0.01,
 ) -> dict:
     """One bringup run's summary; ``stalls``: with the stall injector running throughout (its
-    own figures under "stalls"), seeded with ``seed`` (default ``port_base``); ``root``: the
-    workspace whose bringup runs."""
+    own figures under "stalls"), seeded with ``seed`` (default ``port_base``), a stall every
+    ``mean_gap`` [s] on average; ``root``: the workspace whose bringup runs."""
     if not stalls:
         return _bringup(args, hops, port_base, root)
-    with Injected(port_base if seed is None else seed) as injected:
+    with Injected(port_base if seed is None else seed, mean_gap) as injected:
         s = _bringup(args, hops, port_base, root)
     s["stalls"] = injected.figures
     return s
@@ -165,6 +166,13 @@ def main():
     ap.add_argument("--hops", type=int, default=50)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--only", nargs="*", help="configurations to run (default: all)")
+    ap.add_argument(
+        "--stall-mean-gap",
+        type=float,
+        default=0.01,
+        help="mean time between stalls [s] of the stalled runs (default 0.01: a sixth of each "
+        "CPU; 0.0039: about 35 %%)",
+    )
     a = ap.parse_args()
     ensure_default_trajectory()
     results = {}
@@ -174,7 +182,10 @@ def main():
         if a.only and name not in a.only:
             continue
         ports = (27100 + 10 * i + 2 * r for r in range(a.runs))
-        runs = [figures(bringup(args, a.hops, port, stalls)) for port in ports]
+        runs = [
+            figures(bringup(args, a.hops, port, stalls, mean_gap=a.stall_mean_gap))
+            for port in ports
+        ]
         results[name] = median_of(runs)
         m = results[name]
         print(

@@ -45,18 +45,19 @@ def _stall_cpu(cpu: int, mean_gap: float, lo: float, hi: float, seed: int, out) 
 
 
 class Injected:
-    """The injector, in a process of its own, around a ``with`` block (default settings,
-    ``seed``). ``refused``: why it could not take the CPUs (no SCHED_FIFO), else None; after
-    the block, ``figures``: its JSON line as a dict (None if it was refused)."""
+    """The injector, in a process of its own, around a ``with`` block (its default stalls,
+    ``seed``, ``mean_gap`` [s] between stalls). ``refused``: why it could not take the CPUs
+    (no SCHED_FIFO), else None; after the block, ``figures``: its JSON line as a dict (None
+    if it was refused)."""
 
-    def __init__(self, seed: int = 0):
-        self.seed = seed
+    def __init__(self, seed: int = 0, mean_gap: float = 0.01):
+        self.seed, self.mean_gap = seed, mean_gap
         self.refused: str | None = None
         self.figures: dict | None = None
 
     def __enter__(self) -> Injected:
         self._proc = subprocess.Popen(
-            [sys.executable, __file__, "--seed", str(self.seed)],
+            [sys.executable, __file__, "--seed", str(self.seed), "--mean-gap", str(self.mean_gap)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
