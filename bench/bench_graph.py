@@ -149,7 +149,7 @@ def closed_loop(env, seconds, traj_dir):
     return np.array(lat), len(keys), len(missed), len(st), len(missed_st)
 
 
-def lockstep_speed(env, traj_dir, shape: str, pipeline: int = 0, hops=10):
+def lockstep_speed(env, traj_dir, shape: str, pipeline: int = 0, hops=30):
     """(simulated s, wall s, mean true apex of hops 5.. [m]) of a lockstep bringup; ``shape``:
     separate | composed | chained."""
     out = Path(tempfile.mkdtemp()) / "s.json"
