@@ -18,6 +18,14 @@ hopper_controller:
     hop_state_timeout: 0.05   # s, safe stop without hop_state
     actuation_delay: 0.0      # s, sample to the period the command acts in
     mode: playback            # playback | zero (drop tests)
+    trajectory_dir: ''        # '': $ROS_HOME/hopper/trajectories (where optimize writes)
+    apex_regulation: false    # scale each stance's force to hold the apex at the target
+    apex_gain: 1.0            # apex regulator: fraction of the apex error corrected per hop
+    apex_integral_gain: 0.7   # apex regulator: fraction of the apex error integrated per hop
+    scale_min: 0.5            # smallest scale of the stance force
+    scale_max: 3.0            # largest scale (the motor's peak force bounds it too)
+    lock_pulse_force: 0.0     # N, a pulse that locks the mover after the stance (0: none)
+    lock_pulse_duration: 0.0  # s
 hopper_monitor:
   ros__parameters:
     target_clearance: 0.3     # m
@@ -25,3 +33,4 @@ hopper_monitor:
     window: 12                # apexes in the fit
     min_spread: 0.0002        # m, excitation needed for a valid estimate
     warn_modulus: 0.9
+    max_standard_error: 0.1   # standard error of the Jacobian for a valid fit

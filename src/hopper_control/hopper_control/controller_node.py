@@ -71,7 +71,7 @@ class ControllerNode(Node):
         self.dir = declare(
             self,
             "trajectory_dir",
-            str(default_trajectory_dir()),
+            "",
             "trajectory files (a relative path is taken from the working directory; '': "
             "$ROS_HOME/hopper/trajectories)",
         )

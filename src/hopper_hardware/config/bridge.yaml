@@ -5,6 +5,11 @@
 hopper_bridge:
   ros__parameters:
     model: double
+    parameter_file: ''        # the robot's parameter YAML ('': the model's defaults)
+    key_file: ''              # link key file (64 hex digits, mode 0600; never the key itself)
+    insecure: false           # run without a link key: frames authenticate nothing
+    autostart: false          # configure and activate at start
+    rt_priority: 0            # SCHED_FIFO priority of the receive thread, 0: none
     peer_host: 127.0.0.1      # the board
     peer_port: 27000
     local_host: 127.0.0.1     # bind address of the bridge

@@ -53,7 +53,7 @@ PERTURB_MAX_VELOCITY = 1.0  # [m/s] largest velocity kick
 class SimConfig:
     period: float = 1e-3  # [s] control period
     clearance: float = 0.3  # [m] initial apex
-    watchdog_timeout: float = 0.02  # [s] real time: zero force when commands stop
+    watchdog_timeout: float = 0.015  # [s] real time: zero force when commands stop
     perturb_every: int = 0  # apexes between automatic kicks (0: never)
     perturb_size: float = 0.005  # [m] automatic kick of the body height, alternating sign
     actuation_delay_periods: int = 0  # real time: the answer to sample k acts from k + this
