@@ -11,42 +11,32 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-# The ROS-free core: physics, estimation, control, monitoring, protocols, evaluation.
-CORE = [
-    "hopper_description.parameters",
-    "hopper_description.model",
-    "hopper_description.actuator",
-    "hopper_description.metrics",
-    "hopper_description.realtime",
-    "hopper_description.cli",
-    "hopper_sim.hybrid",
-    "hopper_sim.reference",
-    "hopper_sim.sensors",
-    "hopper_sim.sim_core",
-    "hopper_sim.simulate",
-    "hopper_hardware.wire",
-    "hopper_hardware.bridge_core",
-    "hopper_hardware.hardware_emulator",
-    "hopper_control.estimator",
-    "hopper_control.controller",
-    "hopper_control.compiled",
-    "hopper_control.monitor",
-    "hopper_control.optimal_hop",
-    "hopper_control.trajectory_file",
-    "hopper_control.loop",
-    "hopper_bringup.evaluation",
-    "hopper_bringup.live_scene",
-]
-# Offline tools: ROS-free too, and the only place CasADi may be imported.
-OFFLINE = [
-    "hopper_planning.optimizer",
-    "hopper_planning.optimize",
-    "hopper_planning.analysis",
-    "hopper_planning.reproduce",
-    "hopper_planning.playback",
-    "hopper_planning.identification",
-    "hopper_planning.replan",
-]
+# The ROS-free core, by rule: every module of the core packages (physics, estimation, control,
+# monitoring, protocols) but their nodes and message conversions, and the bringup's pieces that
+# hold no ROS (the declarative graph, the run's evaluation, the live view's scene).
+CORE_PACKAGES = ("hopper_description", "hopper_sim", "hopper_hardware", "hopper_control")
+BRINGUP_CORE = ("graph", "evaluation", "live_scene", "launch_files", "foxglove_layout")
+
+
+def modules_of(package: str) -> list[str]:
+    return sorted(
+        f"{package}.{f.stem}"
+        for f in (SRC / package / package).glob("*.py")
+        if f.stem != "__init__"
+    )
+
+
+def is_ros_side(name: str) -> bool:
+    """A node, or the conversions between messages and the core's types."""
+    mod = name.rsplit(".", 1)[1]
+    return mod.endswith("_node") or mod == "ros_conversions"
+
+
+CORE = [m for p in CORE_PACKAGES for m in modules_of(p) if not is_ros_side(m)]
+CORE += [f"hopper_bringup.{m}" for m in BRINGUP_CORE]
+# Offline tools, by rule every module of hopper_planning: ROS-free too, and the only place
+# CasADi may be imported.
+OFFLINE = modules_of("hopper_planning")
 ROS = {
     "rclpy",
     "hopper_msgs",
@@ -119,6 +109,19 @@ def test_control_loop_processes_never_load_casadi(name):
     loaded = loaded_after_import([name])
     assert "rclpy" in loaded  # the check sees what the node loads
     assert "casadi" not in loaded
+
+
+def test_the_rule_finds_the_cores_and_leaves_out_the_nodes():
+    """The lists above come from the tree: a new core module is checked without anyone adding
+    it, and the nodes are not taken for core."""
+    for name in ("hopper_sim.kernel", "hopper_sim.fast", "hopper_control.estimator",
+                 "hopper_hardware.wire", "hopper_description.model"):  # fmt: skip
+        assert name in CORE, name
+    for name in ("hopper_planning.batch_loop", "hopper_planning.closed_loop",
+                 "hopper_planning.robustness_study", "hopper_planning.optimizer"):  # fmt: skip
+        assert name in OFFLINE, name
+    assert not [m for m in CORE if is_ros_side(m)]
+    assert "hopper_control.estimator_node" not in CORE
 
 
 def test_a_failing_boundary_is_seen():

@@ -129,6 +129,26 @@ def run(
         log(f"[1/4] optimizing the {name}-spring robot ({PAPER_CYCLE[name]})")
         hops[name] = solve_series(model, clearances)
     solve_wall = time.perf_counter() - t_solve
+    trajectories = _validate(out, models, hops, results)
+    if cycles:
+        _cycles(models, results)
+    eig = _return_maps(out, models, trajectories, eigen_clearances, version, workers)
+    results["eigenvalues"] = eig
+    results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
+    results["content_key"] = key
+    figures(out, models, hops)
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+    (out / "report.md").write_text(report_md(results))
+    log(
+        f"wrote {out}/report.md, results.json, fig4a-d PNGs, trajectories/ "
+        f"({results['timing']['total_s']:.1f} s)"
+    )
+    return results
+
+
+def _validate(out: Path, models, hops, results: dict) -> dict:
+    """[2/4] Each optimal hop against the simulator, its efficiency and what the 1 kHz loop
+    of the nodes makes of it; the trajectory files. Returns them by model and clearance."""
     log("[2/4] validating against the simulator, efficiency, the 1 kHz loop of the nodes")
     trajectories: dict[str, dict] = {}
     for name, model in models.items():
@@ -171,36 +191,41 @@ def run(
     results["paper"]["table"] = {
         m: {f"{h:.1f}": v for h, v in t.items()} for m, t in PAPER_TABLE.items()
     }
-    if cycles:
-        log("[3/4] comparing hybrid cycles at 0.3 m")
-        results["cycles"] = {}
-        for cyc, (mname, _phases, desc) in CYCLES.items():
-            if mname not in models:
-                continue
-            try:
-                hop = solve_hop(models[mname], 0.3, cyc)
-                results["cycles"][cyc] = {
-                    "model": mname,
-                    "description": desc,
-                    "cost_N2s": hop.cost,
-                    "F_max_N": hop.f_max,
-                    "converged": True,
-                }
-            except OptimizationError as err:
-                results["cycles"][cyc] = {
-                    "model": mname,
-                    "description": desc,
-                    "converged": False,
-                    "report": err.report,
-                }
-            log(f"  {cyc}: {results['cycles'][cyc].get('cost_N2s', 'failed')}")
-        for mname in models:
-            ok = {
-                c: r for c, r in results["cycles"].items() if r["model"] == mname and r["converged"]
+    return trajectories
+
+
+def _cycles(models, results: dict) -> None:
+    """[3/4] Every hybrid cycle at 0.3 m; the cheapest per robot."""
+    log("[3/4] comparing hybrid cycles at 0.3 m")
+    results["cycles"] = {}
+    for cyc, (mname, _phases, desc) in CYCLES.items():
+        if mname not in models:
+            continue
+        try:
+            hop = solve_hop(models[mname], 0.3, cyc)
+            results["cycles"][cyc] = {
+                "model": mname,
+                "description": desc,
+                "cost_N2s": hop.cost,
+                "F_max_N": hop.f_max,
+                "converged": True,
             }
-            results.setdefault("cheapest_cycle", {})[mname] = min(
-                ok, key=lambda c: ok[c]["cost_N2s"]
-            )
+        except OptimizationError as err:
+            results["cycles"][cyc] = {
+                "model": mname,
+                "description": desc,
+                "converged": False,
+                "report": err.report,
+            }
+        log(f"  {cyc}: {results['cycles'][cyc].get('cost_N2s', 'failed')}")
+    for mname in models:
+        ok = {c: r for c, r in results["cycles"].items() if r["model"] == mname and r["converged"]}
+        results.setdefault("cheapest_cycle", {})[mname] = min(ok, key=lambda c: ok[c]["cost_N2s"])
+
+
+def _return_maps(out: Path, models, trajectories, eigen_clearances, version, workers) -> dict:
+    """[4/4] The apex return maps of the 1 kHz loop, tasks on a local Dask cluster cached by
+    content."""
     log("[4/4] apex return maps of the 1 kHz loop the nodes run")
     tasks = [
         {
@@ -239,17 +264,7 @@ def run(
             f"(growth over {check['hops_used']}: {verdict(check)})"
             + (f" (paper {PAPER_EIG[case]})" if h == 0.3 and case in PAPER_EIG else "")
         )
-    results["eigenvalues"] = eig
-    results["timing"] = {"solve_all_s": solve_wall, "total_s": time.perf_counter() - t_all}
-    results["content_key"] = key
-    figures(out, models, hops)
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
-    (out / "report.md").write_text(report_md(results))
-    log(
-        f"wrote {out}/report.md, results.json, fig4a-d PNGs, trajectories/ "
-        f"({results['timing']['total_s']:.1f} s)"
-    )
-    return results
+    return eig
 
 
 def return_map(task: dict) -> dict:

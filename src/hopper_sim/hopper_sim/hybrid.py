@@ -238,10 +238,6 @@ class _Flow:
         Ks = np.where(mask[..., None], P[np.clip(lag, 0, CHUNK)][..., IS], 0.0)
         return P, Ku, Ks
 
-    def taylor(self, X: np.ndarray) -> np.ndarray:
-        """Taylor coefficients A_bar^m X / m!, m = 0..TAYLOR_TERMS-1 (rows)."""
-        return self.T @ X
-
     def state_at(self, X: np.ndarray, tau: float) -> np.ndarray:
         """Exact state after tau seconds (tau <= max_step) from X."""
         return np.tensordot(tau ** np.arange(TAYLOR_TERMS), self.T, 1) @ X
