@@ -115,8 +115,7 @@ class FastSimulator(HybridSimulator):
 
     def __init__(self, model: HopperModel, x0, domain: Domain | None = None, t0: float = 0.0):
         self._Xa = np.zeros(NX)
-        self._fs = np.array([t0, math.nan, t0])
-        self._ist = np.array([1, 0, 0, -1, 0, 0, 0], np.int64)
+        self._fs, self._ist = kernel.new_state(float(t0), 1)
         self._rt = np.full(4, math.nan)
         self._rc = np.full(4, -1, np.int64)
         self._work = np.zeros((kernel.WORK_ROWS, kernel.NTAY))
@@ -136,53 +135,53 @@ class FastSimulator(HybridSimulator):
 
     @property
     def t(self):
-        return float(self._fs[0])
+        return float(self._fs[kernel.F_T])
 
     @t.setter
     def t(self, value):
-        self._fs[0] = value
+        self._fs[kernel.F_T] = value
 
     @property
     def t_touchdown(self):
-        v = self._fs[1]
+        v = self._fs[kernel.F_TOUCHDOWN]
         return None if math.isnan(v) else float(v)
 
     @t_touchdown.setter
     def t_touchdown(self, value):
-        self._fs[1] = math.nan if value is None else value
+        self._fs[kernel.F_TOUCHDOWN] = math.nan if value is None else value
 
     @property
     def domain(self):
-        return Domain(int(self._ist[0]))
+        return Domain(int(self._ist[kernel.I_DOMAIN]))
 
     @domain.setter
     def domain(self, value):
-        self._ist[0] = int(value)
+        self._ist[kernel.I_DOMAIN] = int(value)
 
     @property
     def hops(self):
-        return int(self._ist[1])
+        return int(self._ist[kernel.I_TOUCHDOWNS])
 
     @hops.setter
     def hops(self, value):
-        self._ist[1] = value
+        self._ist[kernel.I_TOUCHDOWNS] = value
 
     @property
     def n_apex(self):
-        return int(self._ist[2])
+        return int(self._ist[kernel.I_APEXES])
 
     @n_apex.setter
     def n_apex(self, value):
-        self._ist[2] = value
+        self._ist[kernel.I_APEXES] = value
 
     @property
     def _just_fired(self):
-        code = int(self._ist[3])
+        code = int(self._ist[kernel.I_FIRED])
         return None if code < 0 else KIND_NAME[code]
 
     @_just_fired.setter
     def _just_fired(self, kind):
-        self._ist[3] = -1 if kind is None else KIND_CODE[kind]
+        self._ist[kernel.I_FIRED] = -1 if kind is None else KIND_CODE[kind]
 
     def reset(self, x0, domain: Domain | None = None, t0: float = 0.0):
         super().reset(x0, domain, t0)
@@ -220,7 +219,7 @@ class FastSimulator(HybridSimulator):
         n_ev = len(self.events)
         tb, hot = self.tables_for(period)
         rec = _buffers(64) if record else _NO_REC
-        self._ist[4] = self._ist[5] = 0
+        self._ist[kernel.I_SAMPLES] = self._ist[kernel.I_EVENTS] = 0
         status = kernel.advance(
             tb, hot, 0, float(u), period, self._Xa, self._fs, self._ist, self._rt, self._rc,
             self._ev_f, self._ev_i, rec, record, self._work, -1,
@@ -248,10 +247,10 @@ class FastSimulator(HybridSimulator):
         forces[: len(have)] = have
         tb, hot = self.tables_for(h)
         m_apex = -1 if max_apex is None else int(max_apex)
-        self._ist[6] = 0
+        self._ist[kernel.I_PERIODS] = 0
         while True:
             rec = _buffers(_BUF_SAMPLES)
-            self._ist[4] = self._ist[5] = 0
+            self._ist[kernel.I_SAMPLES] = self._ist[kernel.I_EVENTS] = 0
             status = kernel.run_zoh(
                 tb, hot, forces, h, self._Xa, self._fs, self._ist, self._rt, self._rc,
                 self._ev_f, self._ev_i, rec, self._work, m_apex,
@@ -266,7 +265,7 @@ class FastSimulator(HybridSimulator):
 
     def _collect(self, rec, record):
         """Events and samples the kernel wrote, into the Python integrator's lists."""
-        ne = int(self._ist[5])
+        ne = int(self._ist[kernel.I_EVENTS])
         for j in range(ne):
             f, i = self._ev_f[j], self._ev_i[j]
             self.events.append(
@@ -281,7 +280,7 @@ class FastSimulator(HybridSimulator):
                     int(i[3]),
                 )
             )
-        ns = int(self._ist[4])
+        ns = int(self._ist[kernel.I_SAMPLES])
         if record and ns:
             self._rec.append((rec[0][:ns].copy(), rec[1][:ns].copy(), rec[2][:ns].copy(),
                               rec[3][:ns].copy()))  # fmt: skip
@@ -330,14 +329,19 @@ def run_stacked(tbs, x0s, forces, period, max_apex=-1, blocks=2):
     if len(F) not in (1, N):  # one row for all robots, or one per robot
         raise ValueError(f"forces: {len(F)} rows for {N} robots")
     X = np.zeros((N, NX))
-    fs = np.zeros((N, 3))
-    fs[:, 1] = math.nan
-    ist = np.zeros((N, 7), np.int64)  # domain 0: the kernel finds the consistent one
-    ist[:, 3] = -1
+    fs0, ist0 = kernel.new_state(0.0, 0)  # domain 0: the kernel finds the consistent one
+    fs, ist = np.tile(fs0, (N, 1)), np.tile(ist0, (N, 1))
     X[:, :6], X[:, 8] = x0s, 1.0
     apex_z = np.full((N, max(max_apex, 1)), math.nan)
     status = kernel.run_batch(tb, hot, F, period, X, fs, ist, max_apex, apex_z, blocks)
-    return X[:, :6].copy(), fs[:, 0].copy(), ist[:, 0].copy(), ist[:, 1].copy(), apex_z, status
+    return (
+        X[:, :6].copy(),
+        fs[:, kernel.F_T].copy(),
+        ist[:, kernel.I_DOMAIN].copy(),
+        ist[:, kernel.I_TOUCHDOWNS].copy(),
+        apex_z,
+        status,
+    )
 
 
 __all__ = ["FastSimulator", "run_stacked", "simulate_batch", "stacked_tables", "tables"]

@@ -11,9 +11,11 @@ call with :data:`STALL`.
 State, shared with the Python integrator (:class:`hopper_sim.fast.FastSimulator`):
 
 * ``X`` (9,): the augmented state ``(q, q', u, du/dt, 1)``;
-* ``fs`` (3,): time [s], last touchdown [s] (NaN before the first), end of the period [s];
-* ``ist`` (7,): domain (1..6), touchdowns, apexes, guard kind that fired last (-1 none),
-  samples and events written to the buffers, periods done (:func:`run_zoh`);
+* ``fs`` (N_FS,): slots ``F_*``: time [s], last touchdown [s] (NaN before the first), end
+  of the period [s];
+* ``ist`` (N_IST,): slots ``I_*``: domain (1..6), touchdowns, apexes, guard kind that fired
+  last (-1 none), samples and events written to the buffers, periods done (:func:`run_zoh`);
+  both made by :func:`new_state`;
 * ``rt``/``rc`` (4,): time and contact of the last four events (the chatter rule).
 
 Guard kinds: ``c`` impact of contact ``c`` (0 ground, 1 stop, 2 bottom), ``3 + c`` its
@@ -40,6 +42,33 @@ FMA = {"contract"}
 COMPILED = {"cache": True, "fastmath": FMA, "_nrt": False}
 
 NX = 9
+# Slots of the kernel's state beside X (module constants: numba compiles them as literals).
+F_T = 0  # [s] time
+F_TOUCHDOWN = 1  # [s] the last touchdown (NaN before the first)
+F_END = 2  # [s] the end of the period
+N_FS = 3
+I_DOMAIN = 0  # 1..6 (0: the consistent one, found by the caller)
+I_TOUCHDOWNS = 1
+I_APEXES = 2
+I_FIRED = 3  # guard kind that fired last (-1: none)
+I_SAMPLES = 4  # samples written to the record buffers
+I_EVENTS = 5  # events written to the event buffers
+I_PERIODS = 6  # periods done (run_zoh)
+N_IST = 7
+
+
+@njit(cache=True)
+def new_state(t0: float, domain: int):
+    """The kernel's state beside X at time ``t0`` [s] in ``domain`` (0: the consistent one,
+    for the caller to find): ``(fs, ist)``, no touchdown yet, no guard fired, buffers empty.
+    The one constructor of the simulator, the batch and the studies' loop."""
+    fs = np.empty(N_FS)
+    fs[F_T], fs[F_TOUCHDOWN], fs[F_END] = t0, np.nan, t0
+    ist = np.zeros(N_IST, np.int64)
+    ist[I_DOMAIN], ist[I_FIRED] = domain, -1
+    return fs, ist
+
+
 IU, IS = 6, 7
 NTAY = 20
 MAX_RHO_H = 0.5  # spectral radius rho times the longest Taylor step (HMAX)
@@ -481,26 +510,26 @@ def _kinetic(M, X):
 
 @njit(**COMPILED)
 def _record(rec_t, rec_x, rec_u, rec_d, ist, t, X, d):
-    n = ist[4]
+    n = ist[I_SAMPLES]
     if n < len(rec_t):
         rec_t[n] = t
         for i in range(6):
             rec_x[n, i] = X[i]
         rec_u[n] = X[IU]
         rec_d[n] = d
-        ist[4] = n + 1
+        ist[I_SAMPLES] = n + 1
 
 
 @njit(**COMPILED, inline="always")
 def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
-    """Apply the event of guard g of the current domain at Xev (time fs[0])."""
-    d0 = ist[0]
+    """Apply the event of guard g of the current domain at Xev (time fs[F_T])."""
+    d0 = ist[I_DOMAIN]
     kind = tb[GK][n, d0 - 1, g]
     for i in range(NX):
         X[i] = Xev[i]
     loss = 0.0
     if record:
-        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, d0)
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], X, d0)
     after = d0
     if kind < 3:  # impact: close the gap exactly, plastic reset onto the consistent set
         c = kind
@@ -543,8 +572,8 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         loss = e0 - _kinetic(tb[MASS][n], X)
         after = _consistent_domain(tb, n, X, 1e-9)
         if kind == 0:
-            ist[1] += 1
-            fs[1] = fs[0]
+            ist[I_TOUCHDOWNS] += 1
+            fs[F_TOUCHDOWN] = fs[F_T]
     elif kind < APEX:
         c = kind - 3
         mask = 0
@@ -552,16 +581,16 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
             mask |= 1 << tb[CORDER][n, d0 - 1, k]
         after = tb[M2D][n, mask & ~(1 << c)]
     else:
-        ist[2] += 1
-    ist[0] = after
-    ist[3] = kind
+        ist[I_APEXES] += 1
+    ist[I_DOMAIN] = after
+    ist[I_FIRED] = kind
     # the chatter memory: newest last
     for k in range(3):
         rt[k], rc[k] = rt[k + 1], rc[k + 1]
-    rt[3], rc[3] = fs[0], _contact_of(kind)
-    ne = ist[5]
+    rt[3], rc[3] = fs[F_T], _contact_of(kind)
+    ne = ist[I_EVENTS]
     if ne < ev_i.shape[0]:
-        ev_f[ne, 0] = fs[0]
+        ev_f[ne, 0] = fs[F_T]
         ev_f[ne, 1] = loss
         for i in range(6):
             ev_f[ne, 2 + i] = Xev[i]  # before the reset
@@ -569,39 +598,101 @@ def _fire(tb, n, g, Xev, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         ev_i[ne, 0] = kind
         ev_i[ne, 1] = d0
         ev_i[ne, 2] = after
-        ev_i[ne, 3] = ist[1]
-        ist[5] = ne + 1
+        ev_i[ne, 3] = ist[I_TOUCHDOWNS]
+        ist[I_EVENTS] = ne + 1
     if record and (after != d0 or kind < 3):
-        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, after)
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], X, after)
 
 
 @njit(**COMPILED)
 def _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record):
     """A contact closed at rest: the domain changes, the state does not (no impact)."""
-    d0 = ist[0]
-    ne = ist[5]
+    d0 = ist[I_DOMAIN]
+    ne = ist[I_EVENTS]
     if ne < ev_i.shape[0]:
-        ev_f[ne, 0], ev_f[ne, 1] = fs[0], 0.0
+        ev_f[ne, 0], ev_f[ne, 1] = fs[F_T], 0.0
         for i in range(6):
             ev_f[ne, 2 + i] = X0[i]
             ev_f[ne, 8 + i] = X0[i]
-        ev_i[ne, 0], ev_i[ne, 1], ev_i[ne, 2], ev_i[ne, 3] = kind, d0, new, ist[1]
-        ist[5] = ne + 1
+        ev_i[ne, 0], ev_i[ne, 1], ev_i[ne, 2], ev_i[ne, 3] = kind, d0, new, ist[I_TOUCHDOWNS]
+        ist[I_EVENTS] = ne + 1
     for k in range(3):
         rt[k], rc[k] = rt[k + 1], rc[k + 1]
-    rt[3], rc[3] = fs[0], _contact_of(kind)
+    rt[3], rc[3] = fs[F_T], _contact_of(kind)
     if record:
-        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X0, new)
-    ist[0] = new
-    ist[3] = kind
+        _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], X0, new)
+    ist[I_DOMAIN] = new
+    ist[I_FIRED] = kind
+
+
+@njit(**COMPILED, inline="always")
+def _contact_changes_at_start(tb, n, d, ng, X0, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
+    """A contact that the new input releases or presses at once, before the state moves:
+    fired (True), or nothing to do (False). :meth:`hybrid.HybridSimulator._contact_changes_
+    at_start`."""
+    GK_, R, Rd, Rdd = tb[GK], tb[GR], tb[GRD], tb[GRDD]
+    # A new input can make a contact force tensile at once: release first.
+    gmin, gi = 0.0, -1
+    for g in range(ng):
+        if 3 <= GK_[n, d, g] < APEX:  # a release guard
+            v = _dot4(R, n, d, g, X0)
+            if gi < 0 or v < gmin:
+                gmin, gi = v, g
+    if gi >= 0 and gmin < -1e-9:
+        _fire(tb, n, gi, X0, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+        return True
+    # ... or press a contact that touches at rest (gap and gap velocity zero): close it.
+    jf = ist[I_FIRED]
+    released = _contact_of(jf) if 3 <= jf < APEX else -1
+    for g in range(ng):
+        kind = GK_[n, d, g]
+        if kind < 3 and kind != released:
+            if (
+                abs(_dot4(R, n, d, g, X0)) <= 1e-9
+                and abs(_dot4(Rd, n, d, g, X0)) <= 1e-9
+                and _dot4(Rdd, n, d, g, X0) < -1e-9
+            ):
+                new = _consistent_domain(tb, n, X0, 1e-12)
+                if new != ist[I_DOMAIN]:
+                    _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+                    return True
+                break
+    return False
+
+
+@njit(**COMPILED, inline="always")
+def _earliest_root(R, n, d, ng, cross, k, reentry, Xs, Xe, h, work, nt):
+    """``(tau, guard)`` of the earliest root among the guards ``cross`` marks in step ``k``
+    (the expansion from ``Xs`` in ``work``); guard -1 for a false alarm of the interpolant."""
+    coef = work[3]
+    best_tau, best_g = -1.0, -1
+    for g in range(ng):
+        if not (cross >> g) & 1:
+            continue
+        Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
+        if k == 0 and reentry[g] > -2.0:
+            tau = reentry[g]
+        elif Gs <= 0:
+            tau = 0.0
+        elif Ge <= 0:
+            _coef(R, n, d, g, Xs, work, coef, nt)
+            tau = _root(coef, 0, 0.0, h)
+        else:
+            _coef(R, n, d, g, Xs, work, coef, nt)
+            tau = _scan_root(coef, 0, h)
+            if tau < 0:
+                continue
+        if best_g < 0 or tau < best_tau:
+            best_tau, best_g = tau, g
+    return best_tau, best_g
 
 
 @njit(**COMPILED, inline="always")
 def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work):
     """hybrid.HybridSimulator._segment for one held force over ``length`` [s]."""
-    d = ist[0] - 1
+    d = ist[I_DOMAIN] - 1
     ng = tb[NG][n, d]
-    GK_, R, Rd, Rdd, TOL = tb[GK], tb[GR], tb[GRD], tb[GRDD], tb[GTOL]
+    GK_, R, Rd, TOL = tb[GK], tb[GR], tb[GRD], tb[GTOL]
     hm = tb[HMAX][n, d]
     K = 1
     h = length
@@ -614,37 +705,14 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
     for i in range(NX):
         X0[i] = X[i]
     X0[IU], X0[IS] = u, 0.0
-    # A new input can make a contact force tensile at once: release first.
-    gmin, gi = 0.0, -1
-    for g in range(ng):
-        if 3 <= GK_[n, d, g] < APEX:  # a release guard
-            v = _dot4(R, n, d, g, X0)
-            if gi < 0 or v < gmin:
-                gmin, gi = v, g
-    if gi >= 0 and gmin < -1e-9:
-        _fire(tb, n, gi, X0, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
+    if _contact_changes_at_start(tb, n, d, ng, X0, X, fs, ist, rt, rc, ev_f, ev_i, rec, record):
         return OK
-    # ... or press a contact that touches at rest (gap and gap velocity zero): close it.
-    jf = ist[3]
-    released = _contact_of(jf) if 3 <= jf < APEX else -1
-    for g in range(ng):
-        kind = GK_[n, d, g]
-        if kind < 3 and kind != released:
-            if (
-                abs(_dot4(R, n, d, g, X0)) <= 1e-9
-                and abs(_dot4(Rd, n, d, g, X0)) <= 1e-9
-                and _dot4(Rdd, n, d, g, X0) < -1e-9
-            ):
-                new = _consistent_domain(tb, n, X0, 1e-12)
-                if new != ist[0]:
-                    _closed_at_rest(kind, new, X0, fs, ist, rt, rc, ev_f, ev_i, rec, record)
-                    return OK
-                break
-    ist[3] = -1
+    jf = ist[I_FIRED]
+    ist[I_FIRED] = -1
     # contacts that closed and released at this very instant (no instant reversal)
     chat = 0  # 4 bits per contact
     for k in range(4):
-        if rt[k] == fs[0] and rc[k] >= 0:
+        if rt[k] == fs[F_T] and rc[k] >= 0:
             chat += 1 << (4 * rc[k])
     coef = work[3]
     reentry = work[4][:4]
@@ -688,46 +756,27 @@ def _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record
             elif k > 0 and kind < 3 and Ge < -tol:
                 cross |= 1 << g
         if cross == 0:
-            fs[0] += h
+            fs[F_T] += h
             if k == K - 1:
                 for i in range(NX):
                     X[i] = Xe[i]
             if record:
-                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
+                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], Xe, ist[I_DOMAIN])
             for i in range(NX):
                 Xs[i] = Xe[i]
             continue
-        # the earliest root inside this step
         if not expanded:
             _expand(tb[TAY], n, d, Xs, nt, work)
-        best_tau, best_g = -1.0, -1
-        for g in range(ng):
-            if not (cross >> g) & 1:
-                continue
-            Gs, Ge = _dot4(R, n, d, g, Xs), _dot4(R, n, d, g, Xe)
-            if k == 0 and reentry[g] > -2.0:
-                tau = reentry[g]
-            elif Gs <= 0:
-                tau = 0.0
-            elif Ge <= 0:
-                _coef(R, n, d, g, Xs, work, coef, nt)
-                tau = _root(coef, 0, 0.0, h)
-            else:
-                _coef(R, n, d, g, Xs, work, coef, nt)
-                tau = _scan_root(coef, 0, h)
-                if tau < 0:
-                    continue
-            if best_g < 0 or tau < best_tau:
-                best_tau, best_g = tau, g
+        best_tau, best_g = _earliest_root(R, n, d, ng, cross, k, reentry, Xs, Xe, h, work, nt)
         if best_g < 0:  # a false alarm of the interpolant: accept the step
-            fs[0] += h
+            fs[F_T] += h
             for i in range(NX):
                 X[i] = Xe[i]
             if record:
-                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], Xe, ist[0])
+                _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], Xe, ist[I_DOMAIN])
             return OK
         _state_of(work, Xs, best_tau, Xv, _terms(hm, best_tau))
-        fs[0] += best_tau
+        fs[F_T] += best_tau
         _fire(tb, n, best_g, Xv, X, fs, ist, rt, rc, ev_f, ev_i, rec, record)
         return OK
     return OK
@@ -774,9 +823,9 @@ def _hot_dot(hot, n, d, off, X):
 def _fast_period(hot, n, u, h, X, fs, ist, Xe):
     """One full period with nothing near a guard: a single exponential (HybridSimulator.
     _fast_period)."""
-    if ist[3] != -1:
+    if ist[I_FIRED] != -1:
         return False
-    d = ist[0] - 1
+    d = ist[I_DOMAIN] - 1
     X[IU], X[IS], X[8] = u, 0.0, 1.0
     for i in range(6):
         Xe[i] = _hot_dot(hot, n, d, H_E + 8 * i, X)
@@ -797,7 +846,7 @@ def _fast_period(hot, n, u, h, X, fs, ist, Xe):
                 return False
     for i in range(NX):
         X[i] = Xe[i]
-    fs[0] += h
+    fs[F_T] += h
     return True
 
 
@@ -807,7 +856,7 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
     ``max_apex``-th apex (-1: never). Returns OK or STALL. ``hot``: :func:`hot_table`."""
     if _fast_period(hot, n, u, h, X, fs, ist, work[1]):
         if record:
-            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
+            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], X, ist[I_DOMAIN])
         return OK
     return _event_period(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex)
 
@@ -815,21 +864,21 @@ def advance(tb, hot, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work,
 def _event_period_source(tb, n, u, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work, max_apex):
     """The period of :func:`advance` that the fast period did not take: segment by segment
     to its end, through its events."""
-    t_end = fs[0] + h
-    fs[2] = t_end
+    t_end = fs[F_T] + h
+    fs[F_END] = t_end
     same = 0
-    while t_end - fs[0] > 1e-12:
-        if max_apex >= 0 and ist[2] >= max_apex:
+    while t_end - fs[F_T] > 1e-12:
+        if max_apex >= 0 and ist[I_APEXES] >= max_apex:
             return OK
-        length = t_end - fs[0]
+        length = t_end - fs[F_T]
         full = abs(length - h) < 1e-12
         if full:
             length = h
-        t_before, n_before = fs[0], ist[5]
+        t_before, n_before = fs[F_T], ist[I_EVENTS]
         status = _segment(tb, n, length, full, u, X, fs, ist, rt, rc, ev_f, ev_i, rec, record, work)
         if status != OK:
             return status
-        if fs[0] == t_before and ist[5] > n_before:
+        if fs[F_T] == t_before and ist[I_EVENTS] > n_before:
             same += 1
             if same >= 50:
                 return STALL
@@ -852,27 +901,27 @@ _event_period_inline = njit(**COMPILED, inline="always")(_event_period_source)
 def run_zoh(tb, hot, forces, h, X, fs, ist, rt, rc, ev_f, ev_i, rec, work, max_apex):
     """Periods of held forces (``forces[k]`` on the k-th period from now) of robot 0 of the
     tables, recording grid points and both sides of events; stops at the ``max_apex``-th
-    apex or when a buffer is full (FULL, at a period's end). ``ist[6]`` counts the periods
+    apex or when a buffer is full (FULL, at a period's end). ``ist[I_PERIODS]`` counts the periods
     done."""
     nf = len(forces)
-    while ist[6] < nf:
-        if max_apex >= 0 and ist[2] >= max_apex:
+    while ist[I_PERIODS] < nf:
+        if max_apex >= 0 and ist[I_APEXES] >= max_apex:
             return OK
-        if ist[4] + 64 > len(rec[0]) or ist[5] + 16 > ev_i.shape[0]:
+        if ist[I_SAMPLES] + 64 > len(rec[0]) or ist[I_EVENTS] + 16 > ev_i.shape[0]:
             return FULL
-        k = ist[6]
+        k = ist[I_PERIODS]
         if _fast_period(hot, 0, forces[k], h, X, fs, ist, work[1]):  # the common case
-            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[0], X, ist[0])
-            ist[6] = k + 1
+            _record(rec[0], rec[1], rec[2], rec[3], ist, fs[F_T], X, ist[I_DOMAIN])
+            ist[I_PERIODS] = k + 1
             continue
         status = _event_period(
             tb, 0, forces[k], h, X, fs, ist, rt, rc, ev_f, ev_i, rec, True, work, max_apex
         )
         if status != OK:
             return status
-        if max_apex >= 0 and ist[2] >= max_apex:
+        if max_apex >= 0 and ist[I_APEXES] >= max_apex:
             return OK
-        ist[6] = k + 1
+        ist[I_PERIODS] = k + 1
     return OK
 
 
@@ -972,15 +1021,15 @@ def _load_lane(B, lane, X, fs, ist):
     """A robot's state X, time and whether it may take the vector period into a lane."""
     for i in range(NX):
         B[(L_X + i) * LANES + lane] = X[i]
-    B[L_T * LANES + lane] = fs[0]
-    B[L_VEC * LANES + lane] = 1.0 if ist[3] == -1 else 0.0
+    B[L_T * LANES + lane] = fs[F_T]
+    B[L_VEC * LANES + lane] = 1.0 if ist[I_FIRED] == -1 else 0.0
 
 
 @njit(**COMPILED)
 def _unload_lane(B, lane, X, fs):
     for i in range(NX):
         X[i] = B[(L_X + i) * LANES + lane]
-    fs[0] = B[L_T * LANES + lane]
+    fs[F_T] = B[L_T * LANES + lane]
 
 
 @njit(**COMPILED)
@@ -1042,17 +1091,17 @@ def _run_lanes(tbs, hots, forces, h, Xs, fss, ists, max_apex, apex_z, status, lo
             u = B[L_U * LANES + lane]
             # the scalar fast period only where the vector one left a doubt: elsewhere it fails
             if not (taken == DIP_ONLY and _fast_period(hots, n, u, h, X, fs, ist, work[1])):
-                na = ist[2]
-                ist[5] = 0
+                na = ist[I_APEXES]
+                ist[I_EVENTS] = 0
                 s = _event_period_inline(tbs, n, u, h, X, fs, ist, rt[lane], rc[lane], ev_f,
                                          ev_i, rec, False, work, max_apex)  # fmt: skip
-                if ist[2] > na and na < apex_z.shape[1]:
-                    for e in range(ist[5]):
+                if ist[I_APEXES] > na and na < apex_z.shape[1]:
+                    for e in range(ist[I_EVENTS]):
                         if ev_i[e, 0] == APEX:
                             apex_z[n, na] = ev_f[e, 2]
                 status[n] = s
-            if ist[0] != lane_d[lane]:
-                lane_d[lane] = ist[0]
+            if ist[I_DOMAIN] != lane_d[lane]:
+                lane_d[lane] = ist[I_DOMAIN]
                 _load_hot(hots, n, lane_d[lane], B, lane)
             _load_lane(B, lane, X, fs, ist)
 
