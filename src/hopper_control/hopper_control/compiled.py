@@ -29,17 +29,15 @@ def warm():
     from hopper_description.model import HopperModel
     from hopper_description.parameters import default_params
 
-    from .controller import compiled_law
+    from .controller import Profile, compiled_law
     from .estimator import PhaseEstimator
 
     est = PhaseEstimator(HopperModel(default_params("double")))
     est.reset(np.zeros(6))
     est.update(1e-3, np.zeros(3), np.zeros(3), 0.0)
     grid = np.zeros(4)
-    compiled_law()(
-        0.0, False, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1e-3, True, 1e-3, grid, grid, grid, 3e-3,
-        0.0, 1e-3, 0.0, 0.0, 0.0, 0.0, 1e-3, 1.0,
-    )  # fmt: skip
+    profile = Profile(1e-3, grid, grid, grid, 3e-3, 0.0, 1e-3, 0.0, 0.0, 0.0, 0.0, 1e-3, 1.0)
+    compiled_law()(0.0, False, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1e-3, True, profile)
 
 
 if __name__ == "__main__":

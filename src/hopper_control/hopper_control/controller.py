@@ -16,6 +16,9 @@ import functools
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
 
 from hopper_description.actuator import ActuatorLimits
 
@@ -33,9 +36,6 @@ class Source(IntEnum):
     HOLD = 4
     SAFE = 5
     MANUAL = 6
-
-
-SOURCES = tuple(Source)  # by value (no enum lookup in a period)
 
 
 @dataclass
@@ -233,15 +233,15 @@ class PlaybackController:
         c = self.cfg
         ff, fb, source, self._restart = self._law(
             tau, stance, self._restart, c.standing_restart, y, yd, time_to_touchdown,
-            c.actuation_delay, c.period, self.locked_before_touchdown, *self._profile,
+            c.actuation_delay, c.period, self.locked_before_touchdown, self._profile,
         )  # fmt: skip
-        return Command(self._sat(ff + fb), ff, fb, SOURCES[source])
+        return Command(self._sat(ff + fb), ff, fb, source)
 
     @property
-    def _profile(self) -> tuple:
-        """The arguments of :func:`profile_command` after ``tau, y, yd, ahead``."""
+    def _profile(self) -> Profile:
+        """What the law plays now (the regulator's scale of this hop included)."""
         tr, c = self.traj, self.cfg
-        return (
+        return Profile(
             tr.step, tr.u, tr.y_ref, tr.yd_ref, tr.duration, tr.hold_force,
             self.actuated_end, c.kp, c.kd, c.lock_pulse_force, c.lock_pulse_duration,
             self.stance_end, self.scale,
@@ -294,7 +294,26 @@ def _interp(tau: float, step: float, values) -> float:
 
 # The law itself, as plain functions of numbers and arrays: the controller above calls them, and
 # a study compiles the same functions into its batch loop (one copy of the law).
-_NONE, _PLAYBACK, _FEEDBACK, _LOCK, _HOLD, _SAFE = 0, 1, 2, 3, 4, 5
+
+
+class Profile(NamedTuple):
+    """What the law plays and how (numba compiles it as a struct): the trajectory's force and
+    references on their grid, the hold, the feedback gains, the lock pulse and the apex
+    regulator's scale of the stance."""
+
+    step: float  # [s] grid of u, y_ref, yd_ref (from the touchdown)
+    u: np.ndarray  # [N] optimal force
+    y_ref: np.ndarray  # [m] optimal parallel-spring deflection
+    yd_ref: np.ndarray  # [m/s] its rate
+    duration: float  # [s] of the profile
+    hold: float  # [N] the pull that holds the mover before the first touchdown
+    actuated_end: float  # [s] end of the actuated part
+    kp: float  # [N/m] PD on y
+    kd: float  # [N s/m]
+    lock_force: float  # [N] lock pulse after the actuated part (0: none)
+    lock_duration: float  # [s]
+    stance_end: float  # [s] end of the stance the regulator scales
+    scale: float  # the apex regulator's scale of that stance
 
 
 def regulate_apex(error, integral, gain, integral_gain, per_metre, scale_min, scale_max):
@@ -326,18 +345,15 @@ def since_restart(tau, stance, restart, duration, standing_restart):
 
 def period_command(
     tau, stance, restart, standing_restart, y, yd, time_to_touchdown, delay, period,
-    locked_before_touchdown, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd,
-    lock_force, lock_duration, stance_end, scale,
+    locked_before_touchdown, prof: Profile,
 ):  # fmt: skip
     """``(feedforward, feedback, source, restart)``: one period of the law
     (:meth:`PlaybackController.command`), :func:`since_restart` then
     :func:`playback_command`."""
-    tau, restart = since_restart(tau, stance, restart, duration, standing_restart)
+    tau, restart = since_restart(tau, stance, restart, prof.duration, standing_restart)
     ff, fb, source = playback_command(
-        tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown, step, u, y_ref,
-        yd_ref, duration, hold, actuated_end, kp, kd, lock_force, lock_duration, stance_end,
-        scale,
-    )  # fmt: skip
+        tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown, prof
+    )
     return ff, fb, source, restart
 
 
@@ -353,49 +369,30 @@ def compiled_law():
     )  # fmt: skip
 
 
-def playback_command(
-    tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown,
-    step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd, lock_force, lock_duration,
-    stance_end, scale,
-):  # fmt: skip
+def playback_command(tau, y, yd, time_to_touchdown, delay, period, locked_before_touchdown, prof):
     """``(feedforward, feedback, source)`` [N, N, Source] for the period the command acts in
     (:meth:`PlaybackController.command`): the acting interval [delay, delay + period] from the
     sample, its middle on the profile; when the predicted touchdown falls in or before it,
     the profile restarts there (the locked-flight and free-flight splits of the docstring
     there). Saturation is the caller's."""
     if not (math.isfinite(y) and math.isfinite(yd)):
-        return 0.0, 0.0, _SAFE
+        return 0.0, 0.0, Source.SAFE
     ahead = delay + 0.5 * period  # the acting interval's middle
     start = delay - time_to_touchdown  # since the predicted touchdown
     if start + period > 0.0:  # (False for NaN)
         if start >= 0.0:
-            return profile_command(
-                start + 0.5 * period, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-                actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
-            )  # fmt: skip
+            return profile_command(start + 0.5 * period, y, yd, ahead, prof)
         flight = -start  # [s] of the interval before the touchdown
-        ff_new, fb_new, src_new = profile_command(
-            0.5 * (period - flight), y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-            actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
-        )  # fmt: skip
+        ff_new, fb_new, src_new = profile_command(0.5 * (period - flight), y, yd, ahead, prof)
         if locked_before_touchdown:
             return (1.0 - flight / period) * ff_new, fb_new, src_new
-        ff_old, _fb, _src = profile_command(
-            tau + delay + 0.5 * flight, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold,
-            actuated_end, kp, kd, lock_force, lock_duration, stance_end, scale,
-        )  # fmt: skip
+        ff_old, _fb, _src = profile_command(tau + delay + 0.5 * flight, y, yd, ahead, prof)
         w = flight / period
-        return w * ff_old + (1.0 - w) * ff_new, 0.0, _PLAYBACK
-    return profile_command(
-        tau + ahead, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp,
-        kd, lock_force, lock_duration, stance_end, scale,
-    )  # fmt: skip
+        return w * ff_old + (1.0 - w) * ff_new, 0.0, Source.PLAYBACK
+    return profile_command(tau + ahead, y, yd, ahead, prof)
 
 
-def profile_command(
-    tau, y, yd, ahead, step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd,
-    lock_force, lock_duration, stance_end, scale,
-):  # fmt: skip
+def profile_command(tau, y, yd, ahead, prof: Profile):
     """``(feedforward, feedback, source)`` of the profile at ``tau`` [s] since touchdown (the
     hold outside the profile); ``ahead`` [s] separates the sample from ``tau``. PD acts on the
     tracking error at the sample extrapolated ``ahead`` (first order): a delayed loop's
@@ -403,24 +400,25 @@ def profile_command(
     feedback (comparing the sampled velocity with the reference ``ahead`` of it would leave a
     bias of the reference's acceleration times ``ahead``, which moved the single-spring hop's
     apex by centimetres)."""
+    step, u, hold, kp, kd = prof.step, prof.u, prof.hold, prof.kp, prof.kd
     if not math.isfinite(tau):  # before the first touchdown: hold the mover (or nothing)
-        return hold, 0.0, (_HOLD if hold else _NONE)
-    if tau > duration:  # a late touchdown: the profile's last force holds
+        return hold, 0.0, (Source.HOLD if hold else Source.NONE)
+    if tau > prof.duration:  # a late touchdown: the profile's last force holds
         ff = float(u[len(u) - 1])
-        return ff, 0.0, (_HOLD if ff else _NONE)
+        return ff, 0.0, (Source.HOLD if ff else Source.NONE)
     ff = _interp(tau, step, u)
-    if tau < stance_end:  # the apex regulator's correction of this stance
-        ff *= scale
-    source = _PLAYBACK
-    if lock_force and actuated_end <= tau < actuated_end + lock_duration:
-        ff = -abs(lock_force)
-        source = _LOCK
+    if tau < prof.stance_end:  # the apex regulator's correction of this stance
+        ff *= prof.scale
+    source = Source.PLAYBACK
+    if prof.lock_force and prof.actuated_end <= tau < prof.actuated_end + prof.lock_duration:
+        ff = -abs(prof.lock_force)
+        source = Source.LOCK_PULSE
     fb = 0.0
-    if (kp or kd) and source == _PLAYBACK:
-        e = _interp(tau - ahead, step, y_ref) - y
-        ed = _interp(tau - ahead, step, yd_ref) - yd
+    if (kp or kd) and source == Source.PLAYBACK:
+        e = _interp(tau - ahead, step, prof.y_ref) - y
+        ed = _interp(tau - ahead, step, prof.yd_ref) - yd
         fb = kp * (e + ed * ahead) + kd * ed
-        source = _FEEDBACK
+        source = Source.FEEDBACK
     if not math.isfinite(ff + fb):
-        source = _SAFE
+        source = Source.SAFE
     return ff, fb, source

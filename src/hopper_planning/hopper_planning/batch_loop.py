@@ -28,7 +28,7 @@ from hopper_control import estimator as _est
 from hopper_control.compiled import compiled
 from hopper_control.trajectory_file import TrajectoryFile
 from hopper_description.actuator import ActuatorLimits
-from hopper_description.model import HopperModel
+from hopper_description.model import Domain, HopperModel
 from hopper_sim import kernel
 from hopper_sim.fast import stacked_tables
 
@@ -42,7 +42,38 @@ _touchdown_time = compiled(_est.touchdown_time)
 
 # failure codes of a run
 HOPPING, NO_APEX, STALLED = 0, 1, 2
-STANCE = (3, 4, 6)  # Domain values of the stance domains
+# The stance domains, as the kernel's integers (numba compiles module constants as literals).
+STANCE_FREE, STANCE_LOCKED, STANCE_BOTTOM = (
+    int(Domain.STANCE_FREE),
+    int(Domain.STANCE_LOCKED),
+    int(Domain.STANCE_BOTTOM),
+)
+Profile = _law.Profile
+
+
+@njit(cache=True, inline="always")
+def _measure(X, xm, noise, applied, foot, foot0):
+    """The sample as the estimator sees it (``xm``: the state with the sensors' noise, the
+    applied force): ``(foot gap [m], its rate [m/s])``."""
+    for i in range(3):
+        xm[i] = X[i] + noise[0] * np.random.standard_normal()  # noqa: NPY002
+        xm[3 + i] = X[3 + i] + noise[1] * np.random.standard_normal()  # noqa: NPY002
+    xm[kernel.IU] = applied
+    gap = foot[0] * xm[0] + foot[1] * xm[1] + foot[2] * xm[2] + foot0
+    rate = foot[0] * xm[3] + foot[1] * xm[4] + foot[2] * xm[5]
+    return gap, rate
+
+
+@njit(cache=True, inline="always")
+def _touchdown_ahead(ahead_rows, dom, xm, ahead, gap, period):
+    """The estimator's predicted time to touchdown [s] from the sample in flight domain
+    ``dom`` (its foot gap 1..J periods ahead, ``ahead_rows``)."""
+    for j in range(ahead.shape[0]):
+        acc = 0.0
+        for i in range(kernel.NX):
+            acc += ahead_rows[dom - 1, j, i] * xm[i]
+        ahead[j] = acc
+    return _predicted_touchdown(ahead, gap, period)
 
 
 @njit(parallel=True, cache=True)
@@ -61,10 +92,8 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
         for i in range(6):
             X[i] = x0[n, i]
         X[8] = 1.0
-        fs = np.array([0.0, np.nan, 0.0])
-        ist = np.zeros(7, np.int64)
-        ist[3] = -1
-        ist[0] = kernel._consistent_domain(tbs, n, X, 1e-9)
+        fs, ist = kernel.new_state(0.0, 0)
+        ist[kernel.I_DOMAIN] = kernel._consistent_domain(tbs, n, X, 1e-9)
         rt = np.full(4, np.nan)
         rc = np.full(4, -1, np.int64)
         ev_f = np.empty((16, 14))
@@ -93,15 +122,10 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
         k = 0
         status[n] = HOPPING
         while hops < n_hops:
-            t = fs[0]
-            for i in range(3):
-                xm[i] = X[i] + noise[0] * np.random.standard_normal()  # noqa: NPY002
-                xm[3 + i] = X[3 + i] + noise[1] * np.random.standard_normal()  # noqa: NPY002
-            xm[kernel.IU] = applied
-            gap = foot[0] * xm[0] + foot[1] * xm[1] + foot[2] * xm[2] + foot0
-            rate = foot[0] * xm[3] + foot[1] * xm[4] + foot[2] * xm[5]
-            dom = ist[0]
-            stance = dom == 3 or dom == 4 or dom == 6
+            t = fs[kernel.F_T]
+            gap, rate = _measure(X, xm, noise, applied, foot, foot0)
+            dom = ist[kernel.I_DOMAIN]
+            stance = dom == STANCE_FREE or dom == STANCE_LOCKED or dom == STANCE_BOTTOM
             if stance and not prev_stance and t - t_liftoff >= min_flight:
                 t_td = _touchdown_time(tf, zf, vf, t, t) if tf == tf else t
             if prev_stance and not stance:
@@ -111,37 +135,33 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
             if not stance:
                 tf, zf, vf = t, gap, rate
             if not stance and t - t_liftoff >= min_flight:  # (the estimator's rule)
-                for j in range(ahead.shape[0]):
-                    acc = 0.0
-                    for i in range(kernel.NX):
-                        acc += ahead_rows[dom - 1, j, i] * xm[i]
-                    ahead[j] = acc
-                ttd = _predicted_touchdown(ahead, gap, period)
+                ttd = _touchdown_ahead(ahead_rows, dom, xm, ahead, gap, period)
             if apex_seen and regulated:  # the clearance as sampled just after the apex
                 scale, integral = _regulate_apex(
                     gap - target, integral, gain, integral_gain, per_metre, scale_min, scale_max
                 )
             apex_seen = False
             tau, restart = _since_restart(t - t_td, stance, restart, duration, standing_restart)
+            law = Profile(step, u, y_ref, yd_ref, duration, hold, actuated_end, kp, kd, 0.0,
+                          0.0, stance_end, scale)  # fmt: skip
             ff, fb, _src = _playback_command(
-                tau, xm[1], xm[4], ttd, ctrl_delay, period, locked_before, step, u, y_ref,
-                yd_ref, duration, hold, actuated_end, kp, kd, 0.0, 0.0, stance_end, scale,
-            )  # fmt: skip
+                tau, xm[1], xm[4], ttd, ctrl_delay, period, locked_before, law
+            )
             f = ff + fb
             f = max(-f_peak, min(f_peak, f)) if math.isfinite(f) else 0.0
             queue[(k + d) % 4] = f
             applied = queue[k % 4]
             k += 1
             if kernel._fast_period(hots, n, applied, period, X, fs, ist, work[1]):
-                if fs[0] - last_apex > max_flight:
+                if fs[kernel.F_T] - last_apex > max_flight:
                     status[n] = NO_APEX
                     break
                 continue  # nothing near a guard (most periods): no event
-            ist[5] = 0
+            ist[kernel.I_EVENTS] = 0
             s = kernel._event_period(
                 tbs, n, applied, period, X, fs, ist, rt, rc, ev_f, ev_i, rec, False, work, -1
             )  # the fast period above did not take it
-            for e in range(ist[5]):
+            for e in range(ist[kernel.I_EVENTS]):
                 if ev_i[e, 0] == kernel.APEX and hops < n_hops:
                     q0, q1, q2 = ev_f[e, 2], ev_f[e, 3], ev_f[e, 4]
                     apex_out[n, hops] = foot[0] * q0 + foot[1] * q1 + foot[2] * q2 + foot0
@@ -151,7 +171,7 @@ def _run(tbs, hots, prof, cfg, reg, ahead_rows, x0, noise, delays, seeds, n_hops
             if s != kernel.OK:
                 status[n] = STALLED
                 break
-            if fs[0] - last_apex > max_flight:
+            if fs[kernel.F_T] - last_apex > max_flight:
                 status[n] = NO_APEX
                 break
 

@@ -38,8 +38,8 @@ def test_the_compiled_law_is_the_controllers(trajs):
         delay, locked = rng.integers(0, 4) * 1e-3, bool(rng.integers(0, 2))
         kp, kd = rng.choice([0.0, 1000.0]), rng.choice([0.0, 60.0])
         scale = rng.choice([1.0, rng.uniform(0.5, 3.0)])
-        args = (tau, y, yd, ttd, delay, 1e-3, locked, *prof[:7], kp, kd, 20.0, 0.01,
-                ctrl.stance_end, scale)  # fmt: skip
+        profile = prof._replace(kp=kp, kd=kd, lock_force=20.0, lock_duration=0.01, scale=scale)
+        args = (tau, y, yd, ttd, delay, 1e-3, locked, profile)
         assert batch_loop._playback_command(*args) == pytest.approx(
             law.playback_command(*args), abs=1e-12
         )
