@@ -143,3 +143,17 @@ def test_core_enumerations_agree_with_the_messages():
     assert set(EVENT_CODES) == {*EVENT_IMPACT, *EVENT_RELEASE, "apex", "perturbation"}
     for kind, code in EVENT_CODES.items():
         assert getattr(HopEvent, kind.upper()) == code
+
+
+def test_no_function_in_src_is_over_100_lines():
+    """A function a newcomer reads at once: cut along its sections when it grows."""
+    long = []
+    for path in SRC.rglob("*.py"):
+        if "test" in path.parts or "launch" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > 100:
+                    long.append(f"{path.relative_to(SRC)}:{node.lineno} {node.name} ({lines})")
+    assert not long, long

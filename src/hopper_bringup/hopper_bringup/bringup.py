@@ -69,8 +69,8 @@ def set_param(node, target_node: str, name: str, value: float) -> bool:
     return bool(fut.done() and fut.result() and all(r.successful for r in fut.result().results))
 
 
-def parse_args(argv=None):
-    ap = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0])
+def _robot_arguments(ap):
+    """The robot, its model and its backend (the simulator or a board)."""
     ap.add_argument("--model", choices=("double", "single"), default="double")
     ap.add_argument(
         "--params",
@@ -116,6 +116,10 @@ def parse_args(argv=None):
         help="the re-planner: identify the robot's stiffnesses and dampings from its hops, "
         "re-plan its optimal hop for them and play it from an apex",
     )
+
+
+def _loop_arguments(ap):
+    """The control loop: the controller, the sensors, the actuation, the processes."""
     ap.add_argument("--pd", action="store_true", help="PD on y (kp, kd)")
     ap.add_argument("--kp", type=float, default=1000.0)
     ap.add_argument("--kd", type=float, default=60.0)
@@ -159,6 +163,10 @@ def parse_args(argv=None):
         help="SCHED_FIFO priority of the robot's loop thread and the board emulator (0: none; "
         "default 50 in real time; refused without the permission, said on diagnostics)",
     )
+
+
+def _run_arguments(ap):
+    """The run: its views, namespace, trajectories, outputs and limits."""
     ap.add_argument(
         "--live-view",
         type=int,
@@ -193,6 +201,13 @@ def parse_args(argv=None):
     ap.add_argument(
         "--apex-tolerance", type=float, default=0.01, help="target held: every apex within [m]"
     )
+
+
+def parse_args(argv=None):
+    ap = argparse.ArgumentParser(prog="bringup", description=__doc__.split("\n\n")[0])
+    _robot_arguments(ap)
+    _loop_arguments(ap)
+    _run_arguments(ap)
     return ap.parse_args(argv)
 
 

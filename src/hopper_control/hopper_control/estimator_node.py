@@ -51,10 +51,16 @@ class EstimatorNode(Node):
         ps = declare(self, "pos_std_scale", 1.0, "position noise multiplier", (0.01, 100.0))
         vs = declare(self, "vel_std_scale", 1.0, "velocity noise multiplier", (0.01, 100.0))
         self.cfg = EstimatorConfig(
-            period=declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02)),
-            accel_std=declare(self, "accel_std", 2.0, "process noise [m/s^2]", (1e-3, 1e3)),
-            stay_prob=declare(self, "stay_prob", 0.98, "domain stay prior", (0.5, 0.99999)),
-            min_dwell=declare(self, "min_dwell", 1, "periods to accept a domain", (1, 20)),
+            period=declare(self, "control_period", base.period, "control period [s]", (1e-4, 0.02)),
+            accel_std=declare(
+                self, "accel_std", base.accel_std, "process noise [m/s^2]", (1e-3, 1e3)
+            ),
+            stay_prob=declare(
+                self, "stay_prob", base.stay_prob, "domain stay prior", (0.5, 0.99999)
+            ),
+            min_dwell=declare(
+                self, "min_dwell", base.min_dwell, "periods to accept a domain", (1, 20)
+            ),
             pos_std=tuple(ps * v for v in base.pos_std),
             vel_std=tuple(vs * v for v in base.vel_std),
         )

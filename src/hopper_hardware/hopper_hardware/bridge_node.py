@@ -86,8 +86,9 @@ class BridgeNode(LifecycleNode):
         except ParameterError:
             base = default_params(self.p_model)  # configure names the file's error
         self.robot_changes = declare_robot_parameters(self, base)
-        self.peer_host = declare(self, "peer_host", "127.0.0.1", "the board's IPv4 address")
-        self.peer_port = declare(self, "peer_port", 27000, "the board's UDP port", (1, 65535))
+        d = BridgeConfig()  # the core's defaults
+        self.peer_host = declare(self, "peer_host", d.peer_host, "the board's IPv4 address")
+        self.peer_port = declare(self, "peer_port", d.peer_port, "the board's UDP port", (1, 65535))
         self.local_port = declare(self, "local_port", 27001, "this bridge's UDP port", (1, 65535))
         self.local_host = declare(
             self, "local_host", "127.0.0.1", "address this bridge binds (the board's network)"
@@ -99,17 +100,31 @@ class BridgeNode(LifecycleNode):
             self, "insecure", False, "run without a link key: frames authenticate nothing"
         )
         self.watchdog = declare(
-            self, "watchdog_timeout", 0.015, "zero current after [s] without commands", (1e-3, 1.0)
+            self,
+            "watchdog_timeout",
+            d.watchdog_timeout,
+            "zero current after [s] without commands",
+            (1e-3, 1.0),
         )
         self.link_timeout = declare(
-            self, "link_timeout", 0.05, "link lost after [s] without sensors", (2e-3, 10.0)
+            self,
+            "link_timeout",
+            d.link_timeout,
+            "link lost after [s] without sensors",
+            (2e-3, 10.0),
         )
-        self.spring_sensor = declare(self, "spring_sensor", True, "board measures the spring")
+        self.spring_sensor = declare(
+            self, "spring_sensor", d.spring_sensor, "board measures the spring"
+        )
         self.delay = declare(
-            self, "actuation_delay_periods", 2, "sample to applied [periods]", (0, 20)
+            self,
+            "actuation_delay_periods",
+            d.actuation_delay_periods,
+            "sample to applied [periods]",
+            (0, 20),
         )
         self.period = declare(
-            self, "control_period", 1e-3, "the board's sample period [s]", (1e-4, 0.02)
+            self, "control_period", d.period, "the board's sample period [s]", (1e-4, 0.02)
         )
         self.rt_priority = declare(
             self, "rt_priority", 0, "SCHED_FIFO priority of the receive thread, 0: none", (0, 99)

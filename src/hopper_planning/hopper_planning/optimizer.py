@@ -227,59 +227,101 @@ def solve_hop(
     opti = ca.Opti()
     Xs, Us, Ts = [], [], []
     cost = 0
-    for i, ph in enumerate(phases):
-        n = ph.intervals
-        X = opti.variable(6, n + 1)
-        T = opti.variable()
-        U = opti.variable(1, n + 1) if ph.actuated else ca.DM.zeros(1, n + 1)
+    for i in range(len(phases)):
+        X, U, T, phase_cost = _phase(opti, model, phases, i)
         Xs.append(X)
         Us.append(U)
         Ts.append(T)
-        opti.subject_to(opti.bounded(ph.t_min, T, ph.t_max))
-        h = T / n
-        Ab, Lb = model.augmented_flow(ph.domain)
-        expm = _expm_poly(Ab, ph.t_max / n)
-        E, E_half = expm(h), expm(h / 2)
-        slope = (U[:, 1:] - U[:, :-1]) / h
-        Xaug = ca.vertcat(X[:, :-1], U[:, :-1], slope, ca.DM.ones(1, n))
-        opti.subject_to(X[:, 1:] == ca.mtimes(E[:6, :], Xaug))
-        # Path constraints at every node and at the exact midpoint of every interval (the
-        # foot's vibration and the mover bulge between nodes).
-        Xm = ca.mtimes(E_half[:6, :], Xaug)
-        Um = (U[:, :-1] + U[:, 1:]) / 2
-        P = ca.horzcat(X, Xm)
-        Pu = ca.horzcat(U, Um)
-        m_all = 2 * n + 1
-        Pnode = ca.vertcat(P, Pu, ca.DM.zeros(1, m_all), ca.DM.ones(1, m_all))
-        active = contacts_of(ph.domain)
-        for j, c in enumerate(active):
-            # Contact forces >= 0. In locked flight the hardstop force is left free (the
-            # paper's assumption that the mover stays locked in flight): the foot's vibration
-            # makes it swing both ways, and the motor holds the mover with a small pull, which
-            # changes no motion while locked; hold_force() reports the pull needed.
-            if c == STOP and not ph.domain.stance and not ph.actuated:
-                continue
-            opti.subject_to(ca.mtimes(ca.DM(Lb[j]).T, Pnode) >= 0)
-        if GROUND not in active:
-            opti.subject_to(_gap(model, GROUND, P) >= 0)  # foot above the ground
-        if STOP in active:
-            opti.subject_to(_gap(model, STOP, X[:, 0]) == 0)
-            opti.subject_to(_gap_rate(model, STOP, X[:, 0]) == 0)
-        else:
-            opti.subject_to(_gap(model, STOP, P) >= 0)
-            opti.subject_to(_gap(model, BOTTOM, P) >= 0)
-            opti.subject_to(_gap(model, BOTTOM, X[:, 1:-1]) >= BOTTOM_MARGIN)
-            opti.subject_to(_gap(model, BOTTOM, Xm) >= BOTTOM_MARGIN)
-            if not any(
-                d.locked for d in (phases[i - 1].domain, phases[(i + 1) % len(phases)].domain)
-            ):
-                opti.subject_to(_gap(model, STOP, P) >= Y_MARGIN)
-                opti.subject_to(_gap(model, BOTTOM, P) >= BOTTOM_MARGIN)
-        opti.subject_to(opti.bounded(p.delta_min, P[2, :], p.delta_max))
+        if phase_cost is not None:
+            cost += phase_cost
+    _transitions(opti, model, phases, Xs, Us)
+    _apex_to_apex(opti, model, phases, Xs, Us, clearance)
+    opti.minimize(cost * 1e-3)
+    # Initial guess.
+    guess = guess or initial_guess(model, phases, clearance)
+    for (T, x, u), X, U, Tv, ph in zip(guess, Xs, Us, Ts, phases, strict=True):
+        opti.set_initial(Tv, T)
+        opti.set_initial(X, x.T)
         if ph.actuated:
-            opti.subject_to(opti.bounded(-p.f_peak, U, p.f_peak))
-            cost += ca.sum2(h / 3 * (U[:, :-1] ** 2 + U[:, :-1] * U[:, 1:] + U[:, 1:] ** 2))
-    # Transitions.
+            opti.set_initial(U, np.asarray(u)[None, :])
+    sol, report = _solve(opti, max_iter, tol, t_start)
+    if not report["success"]:
+        raise OptimizationError(
+            f"{p.model} {cycle} at clearance {clearance:.3f} m did not converge: "
+            f"{report['status']} after {report['iterations']} iterations, constraint "
+            f"violation {report['constraint_violation']:.2e}",
+            report,
+        )
+    sols = []
+    for X, U, Tv, ph in zip(Xs, Us, Ts, phases, strict=True):
+        u = np.asarray(sol.value(U)).reshape(-1) if ph.actuated else np.zeros(ph.intervals + 1)
+        sols.append(
+            PhaseSolution(
+                ph.domain, ph.actuated, float(sol.value(Tv)), np.asarray(sol.value(X)).T, u
+            )
+        )
+    J = float(sol.value(cost))
+    J = float(sol.value(cost))
+    return OptimalHop(p.model, cycle, clearance, p.hash, sols, J, report)
+
+
+def _phase(opti, model: HopperModel, phases, i: int):
+    """Phase ``i``: its states, force and duration as variables, its exact flow as the defect
+    constraints, its path constraints at every node and interval midpoint; ``(X, U, T, cost)``."""
+    p, ph = model.params, phases[i]
+    cost = None  # an unactuated phase costs nothing
+    n = ph.intervals
+    X = opti.variable(6, n + 1)
+    T = opti.variable()
+    U = opti.variable(1, n + 1) if ph.actuated else ca.DM.zeros(1, n + 1)
+    opti.subject_to(opti.bounded(ph.t_min, T, ph.t_max))
+    h = T / n
+    Ab, Lb = model.augmented_flow(ph.domain)
+    expm = _expm_poly(Ab, ph.t_max / n)
+    E, E_half = expm(h), expm(h / 2)
+    slope = (U[:, 1:] - U[:, :-1]) / h
+    Xaug = ca.vertcat(X[:, :-1], U[:, :-1], slope, ca.DM.ones(1, n))
+    opti.subject_to(X[:, 1:] == ca.mtimes(E[:6, :], Xaug))
+    # Path constraints at every node and at the exact midpoint of every interval (the
+    # foot's vibration and the mover bulge between nodes).
+    Xm = ca.mtimes(E_half[:6, :], Xaug)
+    Um = (U[:, :-1] + U[:, 1:]) / 2
+    P = ca.horzcat(X, Xm)
+    Pu = ca.horzcat(U, Um)
+    m_all = 2 * n + 1
+    Pnode = ca.vertcat(P, Pu, ca.DM.zeros(1, m_all), ca.DM.ones(1, m_all))
+    active = contacts_of(ph.domain)
+    for j, c in enumerate(active):
+        # Contact forces >= 0. In locked flight the hardstop force is left free (the
+        # paper's assumption that the mover stays locked in flight): the foot's vibration
+        # makes it swing both ways, and the motor holds the mover with a small pull, which
+        # changes no motion while locked; hold_force() reports the pull needed.
+        if c == STOP and not ph.domain.stance and not ph.actuated:
+            continue
+        opti.subject_to(ca.mtimes(ca.DM(Lb[j]).T, Pnode) >= 0)
+    if GROUND not in active:
+        opti.subject_to(_gap(model, GROUND, P) >= 0)  # foot above the ground
+    if STOP in active:
+        opti.subject_to(_gap(model, STOP, X[:, 0]) == 0)
+        opti.subject_to(_gap_rate(model, STOP, X[:, 0]) == 0)
+    else:
+        opti.subject_to(_gap(model, STOP, P) >= 0)
+        opti.subject_to(_gap(model, BOTTOM, P) >= 0)
+        opti.subject_to(_gap(model, BOTTOM, X[:, 1:-1]) >= BOTTOM_MARGIN)
+        opti.subject_to(_gap(model, BOTTOM, Xm) >= BOTTOM_MARGIN)
+        if not any(d.locked for d in (phases[i - 1].domain, phases[(i + 1) % len(phases)].domain)):
+            opti.subject_to(_gap(model, STOP, P) >= Y_MARGIN)
+            opti.subject_to(_gap(model, BOTTOM, P) >= BOTTOM_MARGIN)
+    opti.subject_to(opti.bounded(p.delta_min, P[2, :], p.delta_max))
+    if ph.actuated:
+        opti.subject_to(opti.bounded(-p.f_peak, U, p.f_peak))
+        cost = ca.sum2(h / 3 * (U[:, :-1] ** 2 + U[:, :-1] * U[:, 1:] + U[:, 1:] ** 2))
+    return X, U, T, cost
+
+
+def _transitions(opti, model: HopperModel, phases, Xs, Us):
+    """Between consecutive phases: the impacts' reset maps, the releases where a contact force
+    reaches zero, the force continuous where both phases are actuated."""
     for i in range(len(phases) - 1):
         a, b = phases[i], phases[i + 1]
         ca_, cb = set(contacts_of(a.domain)), set(contacts_of(b.domain))
@@ -317,7 +359,10 @@ def solve_hop(
             opti.subject_to(x_next == x_end)
         if b.actuated and a.actuated:
             opti.subject_to(Us[i + 1][0, 0] == Us[i][0, -1])  # continuous force
-    # Apex to apex: start at the apex of the given clearance, end where it started.
+
+
+def _apex_to_apex(opti, model: HopperModel, phases, Xs, Us, clearance: float):
+    """Start at the apex of the given clearance (zero total momentum), end where it started."""
     x0, xN = Xs[0][:, 0], Xs[-1][:, -1]
     Mrow = ca.DM(model.M[0]).T
     opti.subject_to(ca.mtimes(Mrow, x0[3:]) == 0)
@@ -329,14 +374,10 @@ def solve_hop(
     for i in range(len(phases) - 1):
         if phases[i].domain == D1 and phases[i + 1].domain == D3:
             opti.subject_to(Us[i + 1][0, 0] >= 0)
-    opti.minimize(cost * 1e-3)
-    # Initial guess.
-    guess = guess or initial_guess(model, phases, clearance)
-    for (T, x, u), X, U, Tv, ph in zip(guess, Xs, Us, Ts, phases, strict=True):
-        opti.set_initial(Tv, T)
-        opti.set_initial(X, x.T)
-        if ph.actuated:
-            opti.set_initial(U, np.asarray(u)[None, :])
+
+
+def _solve(opti, max_iter: int, tol: float, t_start: float):
+    """IPOPT on the problem: ``(solution or the last iterate, report)``."""
     opti.solver(
         "ipopt",
         {"print_time": False},
@@ -368,23 +409,7 @@ def solve_hop(
         "constraint_violation": float(it["inf_pr"][-1]) if it.get("inf_pr") else float("nan"),
         "wall_s": time.perf_counter() - t_start,
     }
-    if not report["success"]:
-        raise OptimizationError(
-            f"{p.model} {cycle} at clearance {clearance:.3f} m did not converge: "
-            f"{report['status']} after {report['iterations']} iterations, constraint "
-            f"violation {report['constraint_violation']:.2e}",
-            report,
-        )
-    sols = []
-    for X, U, Tv, ph in zip(Xs, Us, Ts, phases, strict=True):
-        u = np.asarray(sol.value(U)).reshape(-1) if ph.actuated else np.zeros(ph.intervals + 1)
-        sols.append(
-            PhaseSolution(
-                ph.domain, ph.actuated, float(sol.value(Tv)), np.asarray(sol.value(X)).T, u
-            )
-        )
-    J = float(sol.value(cost))
-    return OptimalHop(p.model, cycle, clearance, p.hash, sols, J, report)
+    return sol, report
 
 
 def guess_from(hop: OptimalHop):

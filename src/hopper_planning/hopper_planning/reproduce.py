@@ -412,6 +412,15 @@ def _finish(fig, ax, path: Path, **labels):
 
 
 def report_md(r: dict) -> str:
+    """The report of a reproduction's results: Table I, what the robot does, the return
+    maps, the cycles, the figures."""
+    lines = _table_one(r) + _what_the_robot_does(r) + _return_maps_md(r)
+    lines += _cycles_md(r) + _figures_md(r)
+    return "\n".join(lines) + "\n"
+
+
+def _table_one(r: dict) -> list[str]:
+    """Table I against the paper."""
     lines = ["# Reproduction of Ambrose & Ames, Table I and the return-map eigenvalues", ""]
     lines += ["Numbers computed by `reproduce` (hopper_control); paper values beside them.", ""]
     lines += ["## Table I: peak force and efficiency", ""]
@@ -447,6 +456,12 @@ def report_md(r: dict) -> str:
             )
             + " (paper: about 40-47 %).",
         ]
+    return lines
+
+
+def _what_the_robot_does(r: dict) -> list[str]:
+    """The 1 kHz loop's efficiency beside the paper's definition."""
+    lines: list[str] = []
     lines += [
         "",
         "## What the robot does: the 1 kHz loop of the nodes",
@@ -474,6 +489,12 @@ def report_md(r: dict) -> str:
                 f"({ch['E_elec_flight_J']:.2f} J) | {100 * rb['eta_mech']:.0f} % | "
                 f"{row['loop_steady_apex_m']:.4f} ({row['loop']}) |"
             )
+    return lines
+
+
+def _return_maps_md(r: dict) -> list[str]:
+    """The return-map eigenvalues of the loop the nodes run."""
+    lines: list[str] = []
     if r.get("eigenvalues"):
         lines += [
             "",
@@ -530,6 +551,12 @@ def report_md(r: dict) -> str:
             "millimetre (where the touchdown falls in the period), which limits the agreement of",
             "fit and multi-hop check to a few hundredths.",
         ]
+    return lines
+
+
+def _cycles_md(r: dict) -> list[str]:
+    """The hybrid cycles at 0.3 m."""
+    lines: list[str] = []
     if r.get("cycles"):
         lines += [
             "",
@@ -543,6 +570,12 @@ def report_md(r: dict) -> str:
             fm = f"{v['F_max_N']:.1f}" if v["converged"] else "-"
             lines.append(f"| {c} | {v['model']} | {cost} | {fm} | {v['description']} |")
         lines += ["", "Cheapest: " + ", ".join(f"{m}: {c}" for m, c in r["cheapest_cycle"].items())]
+    return lines
+
+
+def _figures_md(r: dict) -> list[str]:
+    """The figures and the timing."""
+    lines: list[str] = []
     lines += [
         "",
         "## Figures",
@@ -555,7 +588,7 @@ def report_md(r: dict) -> str:
         f"Ten solves: {r['timing']['solve_all_s']:.1f} s; whole report "
         f"{r['timing']['total_s']:.1f} s.",
     ]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def main(argv=None) -> int:

@@ -243,6 +243,46 @@ class _Flow:
         return np.tensordot(tau ** np.arange(TAYLOR_TERMS), self.T, 1) @ X
 
 
+def _split_steps(flow, h, us, ss, chunk):
+    """Steps longer than the flow's exact Taylor range split into equal ones (the same input,
+    continued): ``(h, us, ss, chunk)``."""
+    hmax = flow.max_step()
+    if h > hmax * (1 + 1e-12):
+        m = math.ceil(h / hmax - 1e-9)
+        hs = h / m
+        us = (us[:, None] + ss[:, None] * hs * np.arange(m)[None, :]).ravel()
+        ss = np.repeat(ss, m)
+        h = hs
+        chunk = True
+    return h, us, ss, chunk
+
+
+def _propagate(flow, X0, h, us, ss, chunk):
+    """The states at the start (``Xs``) and end (``Xe``) of each of the ``K`` steps from
+    ``X0`` with the input ``us``, ``ss`` (a chunk of up to CHUNK steps, or one)."""
+    K = len(us)
+    if chunk:
+        P, Ku, Ks = flow.chunk_tables(h)
+        K = min(K, CHUNK)
+        du = np.zeros(K)
+        dsl = np.zeros(K)
+        du[1:] = us[1:K] - (us[: K - 1] + ss[: K - 1] * h)
+        dsl[1:] = ss[1:K] - ss[: K - 1]
+        Xe = P[1 : K + 1] @ X0
+        if np.any(du) or np.any(dsl):
+            Xe += np.einsum("kjc,j->kc", Ku[:K, :K], du) + np.einsum("kjc,j->kc", Ks[:K, :K], dsl)
+        Xs = np.empty((K, NX))
+        Xs[0] = X0
+        Xs[1:] = Xe[:-1]
+        Xs[1:, IU] += du[1:]
+        Xs[1:, IS] += dsl[1:]
+    else:
+        Xe = flow.state_at(X0, h)[None, :]
+        Xs = X0[None, :]
+        K = 1
+    return Xs, Xe, K
+
+
 # The scalar primitives of event location are the compiled kernel's (one piece for both paths).
 def _root(coef: np.ndarray, lo: float, hi: float) -> float:
     """Root of the polynomial sum coef[m] tau^m in [lo, hi] with p(lo) > 0 >= p(hi):
@@ -430,22 +470,37 @@ class HybridSimulator:
         Steps longer than the flow's exact Taylor range are split (same input, continued).
         """
         flow = self.flow(self.domain, kp, kd)
-        hmax = flow.max_step()
-        if h > hmax * (1 + 1e-12):
-            m = math.ceil(h / hmax - 1e-9)
-            hs = h / m
-            us = (us[:, None] + ss[:, None] * hs * np.arange(m)[None, :]).ravel()
-            ss = np.repeat(ss, m)
-            h = hs
-            chunk = True
-        K = len(us)
+        h, us, ss, chunk = _split_steps(flow, h, us, ss, chunk)
         X0 = self.X.copy()
         X0[IU], X0[IS] = us[0], ss[0]
+        if self._contact_changes_at_start(flow, X0, kp, kd, record, max_apex):
+            return
+        Xs, Xe, K = _propagate(flow, X0, h, us, ss, chunk)
+        Gs, Ge = Xs @ flow.R.T, Xe @ flow.R.T
+        cross, jump, reentry = self._crossings(flow, Xs, Xe, Gs, Ge, h, K)
+        steps_with = np.flatnonzero(cross.any(axis=1) | jump.any(axis=1))
+        k_ev = int(steps_with[0]) if len(steps_with) else K
+        # Accept the steps before the event.
+        if record and k_ev:
+            self._record(Xe[:k_ev], self.domain, self.t + h * np.arange(1, k_ev + 1), kp, kd)
+        self.t += h * k_ev
+        if k_ev == K:
+            self.X = Xe[K - 1].copy()
+            return
+        if jump[k_ev].any():
+            g_idx = int(np.flatnonzero(jump[k_ev])[0])
+            self._fire(flow, g_idx, Xs[k_ev], kp, kd, record, max_apex)
+            return
+        self._event_in_step(flow, k_ev, cross, reentry, Xs, Xe, Gs, Ge, h, kp, kd, record, max_apex)
+
+    def _contact_changes_at_start(self, flow, X0, kp, kd, record, max_apex) -> bool:
+        """A contact that the new input releases or presses at once, before the state moves:
+        fired (True), or nothing to do (False)."""
         # A new input can make a contact force tensile at once: release before moving on.
         g_rel = flow.R[flow.release] @ X0
         if len(g_rel) and g_rel.min() < -1e-9:
             self._fire(flow, flow.release[int(np.argmin(g_rel))], X0, kp, kd, record, max_apex)
-            return
+            return True
         # ... or press a contact that touches at rest (gap and gap velocity zero): close it.
         if len(flow.impact):
             g = flow.R[flow.impact] @ X0
@@ -477,29 +532,12 @@ class HybridSimulator:
                         self._record(X0, new, self.t, kp, kd)
                     self.domain = new
                     self._just_fired = kind
-                    return
-        if chunk:
-            P, Ku, Ks = flow.chunk_tables(h)
-            K = min(K, CHUNK)
-            du = np.zeros(K)
-            dsl = np.zeros(K)
-            du[1:] = us[1:K] - (us[: K - 1] + ss[: K - 1] * h)
-            dsl[1:] = ss[1:K] - ss[: K - 1]
-            Xe = P[1 : K + 1] @ X0
-            if np.any(du) or np.any(dsl):
-                Xe += np.einsum("kjc,j->kc", Ku[:K, :K], du) + np.einsum(
-                    "kjc,j->kc", Ks[:K, :K], dsl
-                )
-            Xs = np.empty((K, NX))
-            Xs[0] = X0
-            Xs[1:] = Xe[:-1]
-            Xs[1:, IU] += du[1:]
-            Xs[1:, IS] += dsl[1:]
-        else:
-            Xe = flow.state_at(X0, h)[None, :]
-            Xs = X0[None, :]
-            K = 1
-        Gs, Ge = Xs @ flow.R.T, Xe @ flow.R.T
+                    return True
+        return False
+
+    def _crossings(self, flow, Xs, Xe, Gs, Ge, h, K):
+        """The guards that cross within each step (``cross``), jump across zero at a grid
+        point (``jump``), and the re-entry times of guards that sit at zero (``reentry``)."""
         Ds, De = Xs @ flow.Rd.T, Xe @ flow.Rd.T
         # A guard is armed while positive, or at zero and decreasing (a contact force that
         # starts at exactly zero and turns tensile at once), except the guard that just fired.
@@ -543,20 +581,13 @@ class HybridSimulator:
             # released while the other forces already turn to press it back) is not armed by
             # its sign; a gap of an open contact must never end a step below zero.
             cross[1:] |= flow.is_impact & ~armed[1:] & (Ge[1:] < -flow.tol)
-        steps_with = np.flatnonzero(cross.any(axis=1) | jump.any(axis=1))
-        k_ev = int(steps_with[0]) if len(steps_with) else K
-        # Accept the steps before the event.
-        if record and k_ev:
-            self._record(Xe[:k_ev], self.domain, self.t + h * np.arange(1, k_ev + 1), kp, kd)
-        self.t += h * k_ev
-        if k_ev == K:
-            self.X = Xe[K - 1].copy()
-            return
-        if jump[k_ev].any():
-            g_idx = int(np.flatnonzero(jump[k_ev])[0])
-            self._fire(flow, g_idx, Xs[k_ev], kp, kd, record, max_apex)
-            return
-        # Locate the earliest root inside step k_ev.
+        return cross, jump, reentry
+
+    def _event_in_step(
+        self, flow, k_ev, cross, reentry, Xs, Xe, Gs, Ge, h, kp, kd, record, max_apex
+    ):
+        """The earliest event inside step ``k_ev``, fired; or the step accepted when the
+        interpolant's alarm was false."""
         best_tau, best_g = None, None
         for g_idx in np.flatnonzero(cross[k_ev]):
             coef = flow.RT[g_idx] @ Xs[k_ev]

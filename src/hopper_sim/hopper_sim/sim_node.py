@@ -86,68 +86,8 @@ class SimulatorNode(Node):
         super().__init__(
             "hopper_sim", parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]
         )
-        model = declare(self, "model", "double", "shipped parameter set", ["double", "single"])
-        p_file = declare(self, "parameter_file", "", "YAML parameter file (overrides model)")
-        true_file = declare(
-            self,
-            "true_parameter_file",
-            "",
-            "YAML parameter file of the robot simulated, when it differs from the one published "
-            "on robot_parameters (the model the estimator and controller believe); '': the same",
-        )
-        self.mode = declare(
-            self, "mode", "realtime", "lockstep | realtime", ["lockstep", "realtime"]
-        )
-        sensors = SensorConfig(
-            sensor_set=declare(
-                self, "sensor_set", "full", "measured coordinates", sorted(SENSOR_SETS)
-            ),
-            quantize=declare(self, "quantize", True, "quantize positions to encoder counts"),
-            seed=declare(self, "seed", 0, "noise seed", (0, 2**31 - 1)),
-        )
-        noise = declare(self, "noise_scale", 1.0, "sensor noise multiplier", (0.0, 100.0))
-        sensors.pos_noise = tuple(noise * v for v in sensors.pos_noise)
-        sensors.vel_noise = tuple(noise * v for v in sensors.vel_noise)
-        cfg = SimConfig(
-            period=declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02)),
-            clearance=declare(self, "initial_clearance", 0.3, "initial apex [m]", (0.0, 1.0)),
-            watchdog_timeout=declare(
-                self, "watchdog_timeout", 0.015, "zero force after [s]", (1e-3, 1.0)
-            ),
-            perturb_every=declare(self, "perturb_every", 0, "perturb every n apexes", (0, 1000)),
-            perturb_size=declare(self, "perturb_size", 0.005, "apex height kick [m]", (0.0, 0.1)),
-            actuation_delay_periods=declare(
-                self,
-                "actuation_delay_periods",
-                0,
-                "the answer to sample k acts from period k + this (lockstep: pipelined)",
-                (0, 20),
-            ),
-            sensors=sensors,
-        )
-        priority = declare(self, "rt_priority", 0, "SCHED_FIFO priority, 0: none", (0, 99))
-        cpu = declare(self, "rt_cpu", -1, "CPU of the loop thread, -1: any", (-1, 1023))
-        self.resend = declare(self, "resend_timeout", 0.05, "lockstep resend [s]", (1e-3, 10.0))
-        # Every node on simulated time takes each /clock message (a Python callback each):
-        # its 1 s timers need far fewer than one per sample.
-        self.clock_every = declare(
-            self, "clock_every", 1, "lockstep: /clock every n-th sample", (1, 1000)
-        )
-        # Lockstep starts once this many subscribers listen on joint_states and ground_truth
-        # (a recorder started first then keeps the very first sample).
-        self.min_js = declare(self, "min_subscribers", 1, "joint_states listeners", (0, 100))
-        self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
-        try:
-            params = load_params(p_file) if p_file else default_params(model)
-            params = robot_parameters(params, declare_robot_parameters(self, params))
-        except ParameterError as e:
-            self.get_logger().fatal(str(e))
-            raise
-        try:
-            truth = load_params(true_file) if true_file else params
-        except ParameterError as e:
-            self.get_logger().fatal(f"true_parameter_file: {e}")
-            raise
+        cfg, model, p_file, true_file, priority, cpu = self._declare()
+        params, truth = self._robots(model, p_file, true_file)
         refuse_sim_time_in_real_time(self, self.mode == "realtime")
         self.core = SimulatorCore(truth, cfg)
         # Stamps = epoch + simulated time: system time in real time, /clock time in lockstep.
@@ -196,6 +136,86 @@ class SimulatorNode(Node):
             f"{params.model}-spring simulator, {self.mode}, {1 / cfg.period:.0f} Hz, "
             f"apex {cfg.clearance} m"
         )
+
+    def _declare(self):
+        """The node's parameters, with the core's defaults: ``(SimConfig, model, parameter
+        file, true parameter file, rt priority, rt cpu)``; the rest on ``self``."""
+        d = SimConfig()
+        model = declare(self, "model", "double", "shipped parameter set", ["double", "single"])
+        p_file = declare(self, "parameter_file", "", "YAML parameter file (overrides model)")
+        true_file = declare(
+            self,
+            "true_parameter_file",
+            "",
+            "YAML parameter file of the robot simulated, when it differs from the one published "
+            "on robot_parameters (the model the estimator and controller believe); '': the same",
+        )
+        self.mode = declare(
+            self, "mode", "realtime", "lockstep | realtime", ["lockstep", "realtime"]
+        )
+        ds = d.sensors
+        sensors = SensorConfig(
+            sensor_set=declare(
+                self, "sensor_set", ds.sensor_set, "measured coordinates", sorted(SENSOR_SETS)
+            ),
+            quantize=declare(self, "quantize", ds.quantize, "quantize positions to encoder counts"),
+            seed=declare(self, "seed", ds.seed, "noise seed", (0, 2**31 - 1)),
+        )
+        noise = declare(self, "noise_scale", 1.0, "sensor noise multiplier", (0.0, 100.0))
+        sensors.pos_noise = tuple(noise * v for v in sensors.pos_noise)
+        sensors.vel_noise = tuple(noise * v for v in sensors.vel_noise)
+        cfg = SimConfig(
+            period=declare(self, "control_period", d.period, "control period [s]", (1e-4, 0.02)),
+            clearance=declare(
+                self, "initial_clearance", d.clearance, "initial apex [m]", (0.0, 1.0)
+            ),
+            watchdog_timeout=declare(
+                self, "watchdog_timeout", d.watchdog_timeout, "zero force after [s]", (1e-3, 1.0)
+            ),
+            perturb_every=declare(
+                self, "perturb_every", d.perturb_every, "perturb every n apexes", (0, 1000)
+            ),
+            perturb_size=declare(
+                self, "perturb_size", d.perturb_size, "apex height kick [m]", (0.0, 0.1)
+            ),
+            actuation_delay_periods=declare(
+                self,
+                "actuation_delay_periods",
+                d.actuation_delay_periods,
+                "the answer to sample k acts from period k + this (lockstep: pipelined)",
+                (0, 20),
+            ),
+            sensors=sensors,
+        )
+        priority = declare(self, "rt_priority", 0, "SCHED_FIFO priority, 0: none", (0, 99))
+        cpu = declare(self, "rt_cpu", -1, "CPU of the loop thread, -1: any", (-1, 1023))
+        self.resend = declare(self, "resend_timeout", 0.05, "lockstep resend [s]", (1e-3, 10.0))
+        # Every node on simulated time takes each /clock message (a Python callback each):
+        # its 1 s timers need far fewer than one per sample.
+        self.clock_every = declare(
+            self, "clock_every", 1, "lockstep: /clock every n-th sample", (1, 1000)
+        )
+        # Lockstep starts once this many subscribers listen on joint_states and ground_truth
+        # (a recorder started first then keeps the very first sample).
+        self.min_js = declare(self, "min_subscribers", 1, "joint_states listeners", (0, 100))
+        self.min_gt = declare(self, "min_truth_subscribers", 0, "ground_truth listeners", (0, 100))
+        return cfg, model, p_file, true_file, priority, cpu
+
+    def _robots(self, model: str, p_file: str, true_file: str):
+        """The parameters published (the model the estimator and controller believe) and the
+        robot simulated; a bad file ends the node with the field named."""
+        try:
+            params = load_params(p_file) if p_file else default_params(model)
+            params = robot_parameters(params, declare_robot_parameters(self, params))
+        except ParameterError as e:
+            self.get_logger().fatal(str(e))
+            raise
+        try:
+            truth = load_params(true_file) if true_file else params
+        except ParameterError as e:
+            self.get_logger().fatal(f"true_parameter_file: {e}")
+            raise
+        return params, truth
 
     def on_command(self, msg: ActuatorCommand):
         if not self._started:
