@@ -70,8 +70,10 @@ def test_a_dead_loop_thread_ends_its_process_safe_and_named(
 
 
 def test_a_refused_publish_is_counted_and_the_loop_goes_on(ros_env, traj_dir, tmp_path):
+    # A recorder takes joint_states (a 1 kHz stream nobody takes is not published at all).
     env = with_fault(ros_env, "publish_refused:joint_states:3")
-    s = bringup(env, traj_dir, tmp_path, "--mode", "realtime", "--hops", "12", timeout=120)
+    args = ("--mode", "realtime", "--hops", "12", "--record", str(tmp_path / "bag"))
+    s = bringup(env, traj_dir, tmp_path, *args, timeout=120)
     assert_ok(s)
     assert s["target"]["held"], s["target"]
     d = s["diagnostics"]["hopper_sim: simulator"]

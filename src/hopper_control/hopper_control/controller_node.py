@@ -79,8 +79,44 @@ class ControllerNode(Node):
         self.clearance = declare(
             self, "clearance", 0.3, "target foot clearance [m]", (0.05, 0.6), read_only=False
         )
+        self.cfg = self._declare_config()
+        self.params: HopperParams | None = None
+        self.ctl: PlaybackController | None = None
+        self.refusal = ""  # why nothing plays for the robot of robot_parameters
+        self._syncing = False  # the node sets its own clearance parameter (no reload)
+        self.seq = 0
+        self._last_stamp = None  # of the newest sample answered
+        self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
+        latched = qos_latched()
+        self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
+        # The robot's stiffnesses and dampings identified from its hops (the re-planner's): a
+        # trajectory made for them may be loaded (hopper_planning.identification.FITTED).
+        self.identified: HopperParams | None = None
+        self.create_subscription(
+            HopperParameters, "identified_parameters", self.on_identified, latched
+        )
+        if not chained:  # chained: the robot interface's loop calls the core directly
+            self.create_subscription(
+                HopState,
+                "hop_state",
+                self.on_state,
+                qos_loop(self.get_parameter("use_sim_time").value),
+            )
+            self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
+        self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
+        self.pub_reg = self.create_publisher(ApexRegulation, "regulator", qos_reliable())
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
+        if not chained:  # chained: the robot interface's watchdogs cover a loop that stops
+            steady_timer(self, 0.01, self.check_timeout)  # whatever the node's time is
+        self.create_timer(1.0, self.publish_diagnostics)
+
+    def _declare_config(self) -> ControllerConfig:
+        """The controller core's configuration from the node's parameters (declared with the
+        core's defaults)."""
         base = ControllerConfig()
-        self.cfg = ControllerConfig(
+        return ControllerConfig(
             apex_regulation=declare(
                 self,
                 "apex_regulation",
@@ -119,20 +155,26 @@ class ControllerNode(Node):
                 "largest scale of the stance force (the motor's peak force bounds it too)",
                 (1.0, 10.0),
             ),
-            kp=declare(self, "kp", 0.0, "PD on y: stiffness [N/m]", (0.0, 1e5), read_only=False),
-            kd=declare(self, "kd", 0.0, "PD on y: damping [N s/m]", (0.0, 1e4), read_only=False),
-            lock_pulse_force=declare(self, "lock_pulse_force", 0.0, "lock pulse [N]", (0.0, 450.0)),
+            kp=declare(
+                self, "kp", base.kp, "PD on y: stiffness [N/m]", (0.0, 1e5), read_only=False
+            ),
+            kd=declare(
+                self, "kd", base.kd, "PD on y: damping [N s/m]", (0.0, 1e4), read_only=False
+            ),
+            lock_pulse_force=declare(
+                self, "lock_pulse_force", base.lock_pulse_force, "lock pulse [N]", (0.0, 450.0)
+            ),
             lock_pulse_duration=declare(
-                self, "lock_pulse_duration", 0.0, "lock pulse [s]", (0.0, 0.1)
+                self, "lock_pulse_duration", base.lock_pulse_duration, "lock pulse [s]", (0.0, 0.1)
             ),
             state_timeout=declare(
-                self, "hop_state_timeout", 0.05, "safe stop after [s]", (1e-3, 5.0)
+                self, "hop_state_timeout", base.state_timeout, "safe stop after [s]", (1e-3, 5.0)
             ),
-            period=declare(self, "control_period", 1e-3, "control period [s]", (1e-4, 0.02)),
+            period=declare(self, "control_period", base.period, "control period [s]", (1e-4, 0.02)),
             actuation_delay=declare(
                 self,
                 "actuation_delay",
-                0.0,
+                base.actuation_delay,
                 "sample to the start of the period the command acts in [s] (0: lockstep)",
                 (0.0, 0.05),
             ),
@@ -145,36 +187,6 @@ class ControllerNode(Node):
             )
             == "zero",
         )
-        self.params: HopperParams | None = None
-        self.ctl: PlaybackController | None = None
-        self.refusal = ""  # why nothing plays for the robot of robot_parameters
-        self._syncing = False  # the node sets its own clearance parameter (no reload)
-        self.seq = 0
-        self.counts = {"commands": 0, "safe_stops": 0, "switches": 0}
-        latched = qos_latched()
-        self.create_subscription(HopperParameters, "robot_parameters", self.on_params, latched)
-        # The robot's stiffnesses and dampings identified from its hops (the re-planner's): a
-        # trajectory made for them may be loaded (hopper_planning.identification.FITTED).
-        self.identified: HopperParams | None = None
-        self.create_subscription(
-            HopperParameters, "identified_parameters", self.on_identified, latched
-        )
-        if not chained:  # chained: the robot interface's loop calls the core directly
-            self.create_subscription(
-                HopState,
-                "hop_state",
-                self.on_state,
-                qos_loop(self.get_parameter("use_sim_time").value),
-            )
-            self.create_subscription(HopEvent, "hop_events", self.on_event, qos_reliable())
-        self.pub = self.create_publisher(ActuatorCommand, "actuator/command", qos_stream())
-        self.pub_reg = self.create_publisher(ApexRegulation, "regulator", qos_reliable())
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.create_service(LoadTrajectory, "~/load_trajectory", self.on_load_trajectory)
-        if not chained:  # chained: the robot interface's watchdogs cover a loop that stops
-            steady_timer(self, 0.01, self.check_timeout)  # whatever the node's time is
-        self.create_timer(1.0, self.publish_diagnostics)
 
     def load(self, clearance: float):
         """The trajectory file of a clearance for the robot's parameters (raises if missing)."""
@@ -308,6 +320,7 @@ class ControllerNode(Node):
         it (chained, the robot interface has applied it already)."""
         if subscribed(self.pub):
             self.pub.publish(command_msg(c, stamp, self.seq))
+        self._last_stamp = stamp
         self.seq += 1
         self.counts["commands"] += 1
 
@@ -319,8 +332,13 @@ class ControllerNode(Node):
             self.get_logger().warn("hop_state stopped: motor disabled")
 
     def leave_safe(self):
-        """Leave the robot safe: a last disabled command."""
-        self.pub.publish(command_msg(SAFE_STOP, self.get_clock().now().to_msg(), self.seq))
+        """Leave the robot safe: a last disabled command, stamped with the newest sample
+        answered (the node's clock in simulated time ticks with /clock, coarser than the
+        samples)."""
+        stamp = self._last_stamp
+        if stamp is None:
+            stamp = self.get_clock().now().to_msg()
+        self.pub.publish(command_msg(SAFE_STOP, stamp, self.seq))
 
     def publish_diagnostics(self):
         values = dict(self.counts)
