@@ -160,8 +160,10 @@ def test_the_replanner_identifies_the_robot_and_its_hop_plays_from_an_apex(
     from hopper_description.parameters import config_dir, load_params
 
     built = config_dir() / "double_spring_as_built.yaml"
+    # The fit runs against the wall clock, the lockstep graph faster than it (about 1.2 times
+    # real time): 150 hops leave the fit a minute of wall time on a loaded machine.
     s = bringup(ros_env, traj_dir, tmp_path, "--robot-params", str(built), "--replan",
-                "--hops", "60", timeout=400)  # fmt: skip
+                "--hops", "150", timeout=500)  # fmt: skip
     assert_ok(s)
     d = s["diagnostics"]
     rp = d["hopper_replanner: re-planner"]
@@ -172,8 +174,8 @@ def test_the_replanner_identifies_the_robot_and_its_hop_plays_from_an_apex(
         assert value == pytest.approx(getattr(truth, k), rel=tol), (k, rp["values"])
     ctl = d["hopper_controller: controller"]["values"]
     assert int(ctl["switches"]) == 1 and abs(float(ctl["stance_force_scale"]) - 1.0) < 0.05, ctl
-    held = [h for hop, h in true_apexes(s, after=14) if hop <= 60]
-    assert len(held) >= 40 and all(h is not None and abs(h - 0.3) <= 2e-3 for h in held), held
+    held = [h for hop, h in true_apexes(s, after=14) if hop <= 150]
+    assert len(held) >= 120 and all(h is not None and abs(h - 0.3) <= 2e-3 for h in held), held
 
 
 def test_clearance_change_at_run_time_settles_at_the_new_height(ros_env, traj_dir, tmp_path):
