@@ -10,6 +10,7 @@ inside the guard.
 
 from __future__ import annotations
 
+import _thread
 import importlib
 import os
 import signal
@@ -41,6 +42,18 @@ def run_main(target: str, prog: str) -> int:
     # Until the command installs a handler of its own (the nodes' clean shutdown, the
     # bringup's stop), a SIGINT is recorded and raised here.
     signal.signal(signal.SIGINT, on_sigint)
+    default_unraisable = sys.unraisablehook
+
+    def on_unraisable(u):
+        # A KeyboardInterrupt raised inside a callback the interpreter cannot propagate from
+        # (a weakref's during an import) is swallowed with a traceback: raise it again in the
+        # main thread instead, where the guard takes it.
+        if u.exc_type is not None and issubclass(u.exc_type, KeyboardInterrupt):
+            _thread.interrupt_main()
+            return
+        default_unraisable(u)
+
+    sys.unraisablehook = on_unraisable
     module, _, func = target.partition(":")
     try:
         # A supervisor starts its children with SIGINT blocked (the interpreter's own start-up
